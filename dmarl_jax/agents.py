@@ -1,0 +1,90 @@
+"""Tabular agents: TD errors for one transition of one agent, and
+epsilon-greedy action selection with random tie-breaking."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+LEARNERS = ("sarsa", "q_learning", "hysteretic")
+
+
+class AgentParams(NamedTuple):
+    """Traced learning parameters, float32 scalars.
+
+    alpha_neg is the learning rate for negative TD errors of ``hysteretic``
+    learners (Matignon et al., 2007); other learners ignore it.
+    """
+
+    alpha: jnp.ndarray
+    alpha_decay: jnp.ndarray
+    alpha_min: jnp.ndarray
+    alpha_neg: jnp.ndarray
+    gamma: jnp.ndarray
+    epsilon: jnp.ndarray
+    epsilon_decay: jnp.ndarray
+    epsilon_min: jnp.ndarray
+    q_init: jnp.ndarray
+
+
+def sarsa_td_error(q_tm1, a_tm1, r_t, discount_t, q_t, a_t):
+    r"""SARSA TD error of one transition (paper Fig. 2 and 4).
+
+    .. math:: \delta = r_t + \gamma_t Q(s_t, a_t) - Q(s_{t-1}, a_{t-1})
+
+    Args:
+      q_tm1: [A] Q values at s_{t-1}.
+      a_tm1: action taken at s_{t-1}.
+      r_t: reward.
+      discount_t: gamma, or 0 where s_t is terminal (never at truncation).
+      q_t: [A] Q values at s_t.
+      a_t: action selected at s_t.
+    """
+    return r_t + discount_t * q_t[a_t] - q_tm1[a_tm1]
+
+
+def q_learning_td_error(q_tm1, a_tm1, r_t, discount_t, q_t):
+    r"""Q-learning TD error, eq. (1): :math:`r + \gamma \max_a Q(s_t, a) - Q(s_{t-1}, a_{t-1})`."""
+    return r_t + discount_t * jnp.max(q_t) - q_tm1[a_tm1]
+
+
+def learning_step(learner: str, delta, alpha, alpha_neg):
+    """The increment added to Q(s, a) for TD error ``delta``.
+
+    ``sarsa`` and ``q_learning``: alpha * delta. ``hysteretic``: alpha for
+    delta >= 0, alpha_neg (smaller) for delta < 0.
+    """
+    if learner == "hysteretic":
+        return jnp.where(delta >= 0, alpha, alpha_neg) * delta
+    if learner in ("sarsa", "q_learning"):
+        return alpha * delta
+    raise ValueError(f"learner must be one of {LEARNERS}, got {learner!r}")
+
+
+def epsilon_greedy(q: jnp.ndarray, epsilon, word: jnp.ndarray) -> jnp.ndarray:
+    """Epsilon-greedy choice from one uint32 random word.
+
+    The high 16 bits decide exploration (u = hi / 65536 < epsilon); the low
+    16 bits pick uniformly, by multiply-shift, either a random action or one
+    of the tied greedy actions, so a fresh table (all ties) explores.
+
+    Args:
+      q: [A] action values.
+      epsilon: probability of a uniformly random action.
+      word: uint32 scalar.
+
+    Returns:
+      int32 action index.
+    """
+    n_actions = q.shape[-1]
+    hi = (word >> 16).astype(jnp.float32) * jnp.float32(1.0 / 65536.0)
+    lo = (word & jnp.uint32(0xFFFF)).astype(jnp.int32)
+    explore = hi < epsilon
+    random_action = (lo * n_actions) >> 16
+    ties = q == jnp.max(q)
+    n_ties = jnp.maximum(jnp.sum(ties.astype(jnp.int32)), 1)
+    k = (lo * n_ties) >> 16  # which of the tied actions, in [0, n_ties)
+    rank = jnp.cumsum(ties.astype(jnp.int32)) - 1
+    greedy = jnp.argmax(ties & (rank == k)).astype(jnp.int32)
+    return jnp.where(explore, random_action, greedy).astype(jnp.int32)

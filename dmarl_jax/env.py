@@ -1,0 +1,202 @@
+"""The reaching task as a pure environment: reset and step, gymnax style."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from dmarl_jax import observations, rewards
+from dmarl_jax.kinematics import apply_joint_limits, position_single
+from dmarl_jax.robots import Robot
+
+GOAL_MODES = ("joints", "annulus")
+START_MODES = ("home", "continue")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvSpec:
+    """Static structure of the task: everything that fixes array shapes or
+    control flow. Hashable, so it can close over a compiled function.
+
+    Attributes:
+      n_joints: number of joints (one agent each).
+      n_actions: number of increments each agent chooses from.
+      n_bins: joint-angle bins per agent; 0 or 1 means goal index only.
+      angle_mode: ``relative`` or ``absolute`` joint feature for the bins.
+      goal_mode: ``joints`` (uniform joint configuration mapped through
+        forward kinematics: reachable by construction) or ``annulus``
+        (uniform radius and angle, as the authors' SCARA code).
+      first_quadrant: annulus goals get |x|, |y| (the authors' code).
+      start: ``home`` (every episode from the home pose, authors' code) or
+        ``continue`` (from where the last episode ended).
+      reward_kind: one of :data:`dmarl_jax.rewards.REWARD_KINDS`.
+      elbow_joint: joint index the ``authors`` reward penalises when < 0.
+      max_steps: step limit; reaching it truncates the episode.
+    """
+
+    n_joints: int
+    n_actions: int = 5
+    n_bins: int = 0
+    angle_mode: str = "relative"
+    goal_mode: str = "joints"
+    first_quadrant: bool = False
+    start: str = "home"
+    reward_kind: str = "continuous"
+    elbow_joint: int = 1
+    max_steps: int = 400
+
+    def __post_init__(self):
+        checks = (("angle_mode", observations.ANGLE_MODES), ("goal_mode", GOAL_MODES),
+                  ("start", START_MODES), ("reward_kind", rewards.REWARD_KINDS))
+        for field, allowed in checks:
+            if getattr(self, field) not in allowed:
+                raise ValueError(f"EnvSpec.{field} must be one of {allowed}, got {getattr(self, field)!r}")
+        for field in ("n_joints", "n_actions", "max_steps"):
+            if int(getattr(self, field)) < 1:
+                raise ValueError(f"EnvSpec.{field} must be >= 1, got {getattr(self, field)!r}")
+        if not 0 <= self.elbow_joint < self.n_joints:
+            raise ValueError(f"EnvSpec.elbow_joint must be in [0, {self.n_joints}), got {self.elbow_joint}")
+
+    @property
+    def n_states(self) -> int:
+        return observations.n_states(self.n_bins)
+
+    @property
+    def n_goal_uniforms(self) -> int:
+        """Uniform draws one goal needs."""
+        return self.n_joints if self.goal_mode == "joints" else 2
+
+
+class EnvParams(NamedTuple):
+    """Traced task parameters (any of them can be swept).
+
+    Attributes:
+      robot: the chain.
+      increments: [A] action multipliers shared by all joints.
+      step_size: [J] increment unit per joint: joint j's action k moves it by
+        increments[k] * step_size[j].
+      tolerance: success when the distance to the goal is <= tolerance.
+      dead_zone: half-width of the zero band of the goal reaching index.
+      goal_q_low, goal_q_high: [J] joint box sampled by ``joints`` goals.
+      goal_r_low, goal_r_high, goal_phi_low, goal_phi_high, goal_z: the
+        ``annulus`` goal distribution.
+      reward: reward parameters.
+    """
+
+    robot: Robot
+    increments: jnp.ndarray
+    step_size: jnp.ndarray
+    tolerance: jnp.ndarray
+    dead_zone: jnp.ndarray
+    goal_q_low: jnp.ndarray
+    goal_q_high: jnp.ndarray
+    goal_r_low: jnp.ndarray
+    goal_r_high: jnp.ndarray
+    goal_phi_low: jnp.ndarray
+    goal_phi_high: jnp.ndarray
+    goal_z: jnp.ndarray
+    reward: rewards.RewardParams
+
+
+class EnvState(NamedTuple):
+    """q: [J] joints; goal: [3]; t: int32 steps taken in this episode."""
+
+    q: jnp.ndarray
+    goal: jnp.ndarray
+    t: jnp.ndarray
+
+
+def uniforms_from_bits(bits: jnp.ndarray) -> jnp.ndarray:
+    """Uniform float32 in [0, 1) from uint32 words (24 random bits each)."""
+    return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
+
+
+class ReachEnv:
+    """Reach a random, reachable goal with the end effector.
+
+    ``reset`` and ``step`` take a key; ``reset_from_uniforms`` and
+    ``transition`` are the same maps with the randomness passed in, which is
+    what the training loop (one random draw per step) and the NumPy
+    reference tests use.
+    """
+
+    def __init__(self, spec: EnvSpec):
+        self.spec = spec
+
+    # -- goals -------------------------------------------------------------
+    def sample_goal(self, u: jnp.ndarray, params: EnvParams) -> jnp.ndarray:
+        """[3] goal from ``spec.n_goal_uniforms`` uniforms in [0, 1)."""
+        if self.spec.goal_mode == "joints":
+            q = params.goal_q_low + u * (params.goal_q_high - params.goal_q_low)
+            return position_single(params.robot, q)
+        r = params.goal_r_low + u[0] * (params.goal_r_high - params.goal_r_low)
+        phi = params.goal_phi_low + u[1] * (params.goal_phi_high - params.goal_phi_low)
+        x, y = r * jnp.cos(phi), r * jnp.sin(phi)
+        if self.spec.first_quadrant:
+            x, y = jnp.abs(x), jnp.abs(y)
+        return jnp.stack([x, y, params.goal_z])
+
+    # -- reset -------------------------------------------------------------
+    def reset_from_uniforms(self, u, params: EnvParams, q_last=None) -> EnvState:
+        """New episode: a new goal; q = home, or q_last in ``continue`` mode."""
+        goal = self.sample_goal(u, params)
+        q = params.robot.home if (self.spec.start == "home" or q_last is None) else q_last
+        return EnvState(q=q, goal=goal, t=jnp.zeros((), jnp.int32))
+
+    def position(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
+        """[3] end-effector position."""
+        return position_single(params.robot, state.q)
+
+    def observe(self, state: EnvState, params: EnvParams, pos=None) -> jnp.ndarray:
+        """[J] int32 per-agent state indices."""
+        if pos is None:
+            pos = position_single(params.robot, state.q)
+        return observations.observe(params.robot, state.q, pos, state.goal, params.dead_zone,
+                                    self.spec.n_bins, self.spec.angle_mode)
+
+    def reset(self, key, params: EnvParams, state: EnvState | None = None):
+        """Returns (obs [J], state). ``state`` (optional) is the finished
+        episode's, from which ``continue`` mode starts."""
+        u = jax.random.uniform(key, (self.spec.n_goal_uniforms,), jnp.float32)
+        new = self.reset_from_uniforms(u, params, None if state is None else state.q)
+        return self.observe(new, params), new
+
+    # -- step --------------------------------------------------------------
+    def transition(self, state: EnvState, actions: jnp.ndarray, params: EnvParams):
+        """Deterministic part of a step.
+
+        Returns:
+          (state', pos' [3], reward, terminated, truncated, distance).
+          terminated: the goal was reached (SARSA must not bootstrap);
+          truncated: the step limit was hit first (SARSA bootstraps).
+        """
+        inc = params.increments[actions] * params.step_size
+        q = apply_joint_limits(params.robot, state.q + inc)
+        pos = position_single(params.robot, q)
+        dist = jnp.sqrt(jnp.sum(jnp.square(state.goal - pos)))
+        reached = dist <= params.tolerance
+        if self.spec.reward_kind == "authors":
+            reached = reached & (q[self.spec.elbow_joint] >= 0)
+        t = state.t + 1
+        truncated = (t >= self.spec.max_steps) & ~reached
+        r = rewards.reward(self.spec.reward_kind, dist, reached, truncated,
+                           q[self.spec.elbow_joint], params.reward)
+        return EnvState(q=q, goal=state.goal, t=t), pos, r, reached, truncated, dist
+
+    def step(self, key, state: EnvState, actions: jnp.ndarray, params: EnvParams):
+        """One step with one action per joint; does not reset by itself.
+
+        Returns:
+          (obs [J], state, reward, terminated, truncated, info) where info has
+          the end-effector ``pos`` and the ``distance`` to the goal. After
+          terminated or truncated, call :meth:`reset` (passing this state for
+          ``continue`` mode). ``key`` is unused: the dynamics are
+          deterministic; it is kept for the gymnax signature.
+        """
+        del key
+        new, pos, r, term, trunc, dist = self.transition(state, actions, params)
+        obs = self.observe(new, params, pos)
+        return obs, new, r, term, trunc, {"pos": pos, "distance": dist}

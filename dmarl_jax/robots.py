@@ -1,0 +1,136 @@
+"""Robots as Denavit-Hartenberg tables: a pytree of per-joint arrays."""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Sequence
+
+import numpy as np
+import jax.numpy as jnp
+
+PLANAR_3LINK_LENGTHS = (8.625, 8.625, 6.125)  # paper Table 1
+SCARA_LINK_LENGTHS = (20.0, 20.0)  # paper Table 2
+
+
+class Robot(NamedTuple):
+    """A serial chain in standard DH convention.
+
+    Every field is an array of shape ``[n_joints]`` so that link lengths,
+    limits and home poses can be traced (swept) like any other parameter.
+    The joint variable ``q_i`` adds to ``theta_i`` for a revolute joint and to
+    ``d_i`` for a prismatic one.
+
+    Attributes:
+      theta: [J] constant theta offset (rad).
+      d: [J] constant offset along z_{i-1}.
+      a: [J] link length along x_i.
+      alpha: [J] link twist about x_i (rad).
+      prismatic: [J] bool, True for a prismatic joint.
+      lower: [J] lower joint limit (rad or length).
+      upper: [J] upper joint limit.
+      wrap: [J] bool, True for a continuous revolute joint whose value wraps
+        into [-pi, pi) instead of being clipped to [lower, upper].
+      home: [J] the home pose an episode starts from.
+    """
+
+    theta: jnp.ndarray
+    d: jnp.ndarray
+    a: jnp.ndarray
+    alpha: jnp.ndarray
+    prismatic: jnp.ndarray
+    lower: jnp.ndarray
+    upper: jnp.ndarray
+    wrap: jnp.ndarray
+    home: jnp.ndarray
+
+    @property
+    def n_joints(self) -> int:
+        return self.a.shape[-1]
+
+
+def make_robot(
+    theta: Sequence[float],
+    d: Sequence[float],
+    a: Sequence[float],
+    alpha: Sequence[float],
+    prismatic: Sequence[bool],
+    lower: Sequence[float],
+    upper: Sequence[float],
+    wrap: Sequence[bool],
+    home: Sequence[float],
+) -> Robot:
+    """Builds a :class:`Robot` from per-joint sequences, checking shapes."""
+    fields = dict(theta=theta, d=d, a=a, alpha=alpha, prismatic=prismatic,
+                  lower=lower, upper=upper, wrap=wrap, home=home)
+    sizes = {k: len(v) for k, v in fields.items()}
+    if len(set(sizes.values())) != 1:
+        raise ValueError(f"robot fields must all have one length per joint, got {sizes}")
+    lower_np, upper_np = np.asarray(lower, float), np.asarray(upper, float)
+    if np.any(lower_np > upper_np):
+        raise ValueError(f"robot limits: lower {lower_np} must not exceed upper {upper_np}")
+    f32 = lambda x: jnp.asarray(np.asarray(x, np.float32))
+    return Robot(
+        theta=f32(theta), d=f32(d), a=f32(a), alpha=f32(alpha),
+        prismatic=jnp.asarray(np.asarray(prismatic, bool)),
+        lower=f32(lower), upper=f32(upper),
+        wrap=jnp.asarray(np.asarray(wrap, bool)), home=f32(home),
+    )
+
+
+def planar_chain(n_links: int, lengths: Sequence[float] | None = None,
+                 continuous: bool = True) -> Robot:
+    """An N-link planar chain of revolute joints (a snake-like robot).
+
+    Args:
+      n_links: number of links and joints, at least 1.
+      lengths: link lengths; defaults to the paper's 3-link lengths for
+        ``n_links == 3`` and otherwise to links of 23.375 / n_links each, so
+        every chain has the same reach as the paper's arm.
+      continuous: joints wrap into [-pi, pi) (True) or are clipped there.
+    """
+    if int(n_links) != n_links or n_links < 1:
+        raise ValueError(f"planar_chain: n_links must be a positive integer, got {n_links!r}")
+    n_links = int(n_links)
+    if lengths is None:
+        if n_links == 3:
+            lengths = PLANAR_3LINK_LENGTHS
+        else:
+            lengths = [sum(PLANAR_3LINK_LENGTHS) / n_links] * n_links
+    lengths = [float(x) for x in lengths]
+    if len(lengths) != n_links:
+        raise ValueError(f"planar_chain: lengths has {len(lengths)} entries, n_links is {n_links}")
+    if any(x <= 0 for x in lengths):
+        raise ValueError(f"planar_chain: lengths must be positive, got {lengths}")
+    zeros = [0.0] * n_links
+    return make_robot(
+        theta=zeros, d=zeros, a=lengths, alpha=zeros,
+        prismatic=[False] * n_links,
+        lower=[-np.pi] * n_links, upper=[np.pi] * n_links,
+        wrap=[continuous] * n_links, home=zeros,
+    )
+
+
+def planar_3link(continuous: bool = True) -> Robot:
+    """The paper's three-link planar arm (Table 1): a = (8.625, 8.625, 6.125)."""
+    return planar_chain(3, PLANAR_3LINK_LENGTHS, continuous=continuous)
+
+
+def scara(d4_max: float = 2.0) -> Robot:
+    """The paper's SCARA (Table 2): R-R-R-P, a1 = a2 = 20, alpha2 = pi.
+
+    Limits follow the authors' public code: angles clipped to [-pi, pi], the
+    prismatic d4 to [0, d4_max]; home pose q = (0, 0, 0, d4_max).
+    """
+    return make_robot(
+        theta=[0.0, 0.0, 0.0, 0.0],
+        d=[0.0, 0.0, 0.0, 0.0],
+        a=[SCARA_LINK_LENGTHS[0], SCARA_LINK_LENGTHS[1], 0.0, 0.0],
+        alpha=[0.0, np.pi, 0.0, 0.0],
+        prismatic=[False, False, False, True],
+        lower=[-np.pi, -np.pi, -np.pi, 0.0],
+        upper=[np.pi, np.pi, np.pi, d4_max],
+        wrap=[False, False, False, False],
+        home=[0.0, 0.0, 0.0, d4_max],
+    )
+
+
+ROBOTS = {"planar_3link": planar_3link, "scara": scara, "planar_chain": planar_chain}

@@ -1,0 +1,135 @@
+"""Whole training runs of the library against the plain-NumPy reference.
+
+Each case is a tiny config that runs in milliseconds once compiled; the
+reference (``tests/numpy_reference.py``) replays the same random words. The
+joint trajectory of every episode must match bit for bit: the joints only go
+through float32 multiply, add, clip and fmod, which are correctly rounded in
+both programs, so equal trajectories mean equal actions. Episode lengths and
+successes must match exactly; returns, distances, goals and Q tables to a
+float32 tolerance, since XLA's sin/cos differ from NumPy's in the last ulps.
+
+Those ulps could in principle flip a discrete decision (a sign of the goal
+error, the tolerance test, an exploration draw, a near-tie of Q values). The
+seeds below were chosen with every such decision far from its threshold, and
+the reference reports its closest calls (``margins``), so a case that turns
+unstable fails with that message rather than as a mismatch.
+"""
+
+import numpy as np
+import pytest
+import jax
+
+from dmarl_jax import config, train
+
+import numpy_reference as ref
+
+# Margins above these are far beyond the float32 rounding of the positions
+# (~1e-6 at a reach of 40) and of epsilon or Q (relative ~1e-6).
+MIN_MARGINS = {"goal_index": 1e-4, "tolerance": 1e-4, "explore": 1e-5, "tie": 1e-5}
+
+CASES = {
+    # Paper arm, link-orientation bins, eq. (4)/(5), decaying epsilon and
+    # alpha; steps of up to 0.6 rad so joints wrap within an episode.
+    "planar_absolute_bins_continuous": (
+        {"experiment": {"episodes": 6}, "env": {"max_steps": 30, "tolerance": 2.0},
+         "observation": {"joint_bins": 4, "angle": "absolute"}, "actions": {"step": 0.3},
+         "agent": {"epsilon": 0.2, "epsilon_decay": 0.9, "epsilon_min": 0.05,
+                   "alpha_decay": 0.95, "gamma": 0.95}},
+        (0, 2), ("explored", "informed_greedy", "limited")),
+    # SCARA with the authors' reward (elbow penalty, elbow >= 0 to succeed),
+    # first-quadrant annulus goals, a prismatic joint binned over its range.
+    "scara_authors_annulus": (
+        {"experiment": {"episodes": 6}, "robot": {"name": "scara"},
+         "env": {"max_steps": 30, "tolerance": 4.0, "goal": "annulus", "first_quadrant": True},
+         "reward": {"kind": "authors", "goal_beta": 1e8, "epsilon": 0.5},
+         "observation": {"joint_bins": 2, "angle": "relative"},
+         "actions": {"step": [0.1, 0.1, 0.1, 0.5]},
+         "agent": {"epsilon": 0.1, "epsilon_decay": 0.99}},
+        (0, 2, 3), ("explored", "informed_greedy", "elbow_blocked", "limited")),
+    # Clipped 4-link chain, discrete reward, Q-learning, episodes continuing
+    # from the last pose, a dead zone in the reaching index.
+    "chain_discrete_q_learning_continue": (
+        {"experiment": {"episodes": 8},
+         "robot": {"name": "planar_chain", "n_links": 4, "joints": "clipped"},
+         "env": {"max_steps": 25, "tolerance": 2.5, "start": "continue"},
+         "reward": {"kind": "discrete", "step_value": -0.1},
+         "observation": {"joint_bins": 3, "angle": "relative", "dead_zone": 0.5},
+         "actions": {"step": 0.2, "increments": [-1.0, 0.0, 1.0]},
+         "agent": {"learner": "q_learning", "epsilon": 0.3, "epsilon_decay": 0.8,
+                   "alpha": 0.5, "gamma": 0.9}},
+        (1, 4), ("explored", "informed_greedy", "limited")),
+    # Goal index only, hysteretic rates, split goal/step betas, eq. (5) epsilon,
+    # a goal box and an optimistic q_init.
+    "planar_hysteretic_goal_box": (
+        {"experiment": {"episodes": 6},
+         "env": {"max_steps": 30, "tolerance": 2.0,
+                 "goal_q_low": [-1.0, -1.0, -1.0], "goal_q_high": [1.0, 1.0, 1.0]},
+         "reward": {"beta": 0.01, "epsilon": 1.0, "goal_beta": 10.0},
+         "actions": {"step": 0.3},
+         "agent": {"learner": "hysteretic", "alpha": 0.4, "alpha_neg": 0.05,
+                   "epsilon": 0.1, "q_init": 1.0}},
+        (0, 4), ("explored", "informed_greedy", "limited")),
+}
+
+
+@pytest.fixture(scope="module")
+def words():
+    """One word source for the module, so each word count compiles once."""
+    return ref.LibraryWords()
+
+
+def _library(cfg, seeds, trace_episodes):
+    spec = config.train_spec(cfg, trace_episodes=trace_episodes, return_q=True)
+    run = jax.jit(train.make_train(spec))
+    params = config.params(cfg)
+    return [(key, jax.tree.map(np.asarray, run(key, params)))
+            for key in (jax.random.key(s) for s in seeds)]
+
+
+def _assert_stable(r: ref.ReferenceResult, label: str):
+    close = {k: v for k, v in r.margins.items() if v < MIN_MARGINS[k]}
+    assert not close, f"{label}: a decision lies within rounding of its threshold {close}; pick another seed"
+
+
+def _assert_same_run(out: train.TrainResult, r: ref.ReferenceResult, label: str):
+    np.testing.assert_array_equal(out.steps, r.steps, err_msg=label)
+    np.testing.assert_array_equal(out.success, r.success, err_msg=label)
+    assert int(out.total_steps) == r.total_steps, label
+    for e, traj in enumerate(r.trajectories):
+        np.testing.assert_array_equal(out.trace_q[e, :len(traj)], traj, err_msg=f"{label} episode {e}")
+        assert np.all(np.isnan(out.trace_q[e, len(traj):])), f"{label} episode {e}"
+    np.testing.assert_allclose(out.trace_goal, r.goals, rtol=0, atol=1e-4, err_msg=label)
+    np.testing.assert_allclose(out.returns, r.returns, rtol=1e-4, atol=1e-4, err_msg=label)
+    np.testing.assert_allclose(out.final_distance, r.final_distance, rtol=1e-4, atol=1e-4, err_msg=label)
+    np.testing.assert_allclose(out.start_distance, r.start_distance, rtol=1e-4, atol=1e-4, err_msg=label)
+    scale = max(float(np.max(np.abs(r.q_tables))), 1.0)
+    np.testing.assert_allclose(out.q_tables, r.q_tables, rtol=1e-4, atol=1e-5 * scale, err_msg=label)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_training_run_matches_numpy_reference(case, words):
+    raw, seeds, required = CASES[case]
+    cfg = config.validate(raw, case)
+    K = cfg["experiment"]["episodes"]
+    successes = truncations = 0
+    events = dict.fromkeys(required, 0)
+    for key, out in _library(cfg, seeds, tuple(range(K))):
+        r = ref.run_reference(cfg, key, words)
+        label = f"{case} key {jax.random.key_data(key)}"
+        _assert_stable(r, label)
+        _assert_same_run(out, r, label)
+        successes += int(r.success.sum())
+        truncations += int((~r.success).sum())
+        for name in events:
+            events[name] += r.events[name]
+    # Both episode endings (no bootstrap vs bootstrap) and the branches the
+    # case is about must be exercised, or it could pass vacuously.
+    assert successes > 0 and truncations > 0, (case, successes, truncations)
+    assert all(events.values()), (case, events)
+
+
+@pytest.mark.parametrize("index", [0, 1, 2, 1000])
+def test_library_words_are_the_runs_draws(words, index):
+    """The reference's jitted draws equal the eager ``draw_words``."""
+    key = jax.random.key(7)
+    np.testing.assert_array_equal(words(key, index, 9), np.asarray(train.draw_words(key, index, 9)))
