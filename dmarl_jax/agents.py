@@ -62,6 +62,9 @@ def learning_step(learner: str, delta, alpha, alpha_neg):
     raise ValueError(f"learner must be one of {LEARNERS}, got {learner!r}")
 
 
+_UNROLL_MAX_ACTIONS = 32
+
+
 def epsilon_greedy(q: jnp.ndarray, epsilon, word: jnp.ndarray) -> jnp.ndarray:
     """Epsilon-greedy choice from one uint32 random word.
 
@@ -82,9 +85,36 @@ def epsilon_greedy(q: jnp.ndarray, epsilon, word: jnp.ndarray) -> jnp.ndarray:
     lo = (word & jnp.uint32(0xFFFF)).astype(jnp.int32)
     explore = hi < epsilon
     random_action = (lo * n_actions) >> 16
-    ties = q == jnp.max(q)
-    n_ties = jnp.maximum(jnp.sum(ties.astype(jnp.int32)), 1)
-    k = (lo * n_ties) >> 16  # which of the tied actions, in [0, n_ties)
-    rank = jnp.cumsum(ties.astype(jnp.int32)) - 1
-    greedy = jnp.argmax(ties & (rank == k)).astype(jnp.int32)
+    if n_actions <= _UNROLL_MAX_ACTIONS:
+        greedy = _kth_tied_max_unrolled(q, lo)
+    else:
+        ties = q == jnp.max(q)
+        k = (lo * jnp.sum(ties.astype(jnp.int32))) >> 16
+        rank = jnp.cumsum(ties.astype(jnp.int32)) - 1
+        greedy = jnp.argmax(ties & (rank == k)).astype(jnp.int32)
     return jnp.where(explore, random_action, greedy).astype(jnp.int32)
+
+
+def _kth_tied_max_unrolled(q, lo):
+    """Index of the k-th maximal entry of q, k = (lo * n_ties) >> 16.
+
+    Written as a chain of elementwise ops over the (few) actions: XLA's CPU
+    reductions, cumsum and argmax over a short minor axis cost several times
+    more than the whole rest of a training step (bench/throughput.py).
+    A NaN row has no maximal entry and gives action 0.
+    """
+    cols = [q[..., a] for a in range(q.shape[-1])]
+    m = cols[0]
+    for c in cols[1:]:
+        m = jnp.maximum(m, c)
+    ties = [c == m for c in cols]
+    n_ties = ties[0].astype(jnp.int32)
+    for t in ties[1:]:
+        n_ties = n_ties + t.astype(jnp.int32)
+    k = (lo * n_ties) >> 16
+    greedy = jnp.zeros(jnp.shape(k), jnp.int32)
+    seen = jnp.zeros(jnp.shape(k), jnp.int32)
+    for a, t in enumerate(ties):
+        greedy = jnp.where(t & (seen == k), jnp.int32(a), greedy)
+        seen = seen + t.astype(jnp.int32)
+    return greedy

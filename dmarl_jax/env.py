@@ -165,6 +165,22 @@ class ReachEnv:
         return self.observe(new, params), new
 
     # -- step --------------------------------------------------------------
+    def move(self, q: jnp.ndarray, actions: jnp.ndarray, params: EnvParams) -> jnp.ndarray:
+        """[J] joints after one increment per joint, limits applied."""
+        inc = params.increments[actions] * params.step_size
+        return apply_joint_limits(params.robot, q + inc)
+
+    def outcome(self, q: jnp.ndarray, t, dist, params: EnvParams):
+        """(reached, truncated, reward) of arriving at joints q, at distance
+        dist from the goal, after t steps of the episode."""
+        reached = dist <= params.tolerance
+        if self.spec.reward_kind == "authors":
+            reached = reached & (q[self.spec.elbow_joint] >= 0)
+        truncated = (t >= self.spec.max_steps) & ~reached
+        r = rewards.reward(self.spec.reward_kind, dist, reached, truncated,
+                           q[self.spec.elbow_joint], params.reward)
+        return reached, truncated, r
+
     def transition(self, state: EnvState, actions: jnp.ndarray, params: EnvParams):
         """Deterministic part of a step.
 
@@ -173,17 +189,11 @@ class ReachEnv:
           terminated: the goal was reached (SARSA must not bootstrap);
           truncated: the step limit was hit first (SARSA bootstraps).
         """
-        inc = params.increments[actions] * params.step_size
-        q = apply_joint_limits(params.robot, state.q + inc)
+        q = self.move(state.q, actions, params)
         pos = position_single(params.robot, q)
         dist = jnp.sqrt(jnp.sum(jnp.square(state.goal - pos)))
-        reached = dist <= params.tolerance
-        if self.spec.reward_kind == "authors":
-            reached = reached & (q[self.spec.elbow_joint] >= 0)
         t = state.t + 1
-        truncated = (t >= self.spec.max_steps) & ~reached
-        r = rewards.reward(self.spec.reward_kind, dist, reached, truncated,
-                           q[self.spec.elbow_joint], params.reward)
+        reached, truncated, r = self.outcome(q, t, dist, params)
         return EnvState(q=q, goal=state.goal, t=t), pos, r, reached, truncated, dist
 
     def step(self, key, state: EnvState, actions: jnp.ndarray, params: EnvParams):

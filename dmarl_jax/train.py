@@ -9,7 +9,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from dmarl_jax import agents, schedules
+from dmarl_jax import agents, random, schedules
 from dmarl_jax.env import EnvParams, EnvSpec, EnvState, ReachEnv, uniforms_from_bits
 
 
@@ -39,12 +39,13 @@ class TrainSpec:
         bad = [e for e in self.trace_episodes if not 0 <= e < self.episodes]
         if bad:
             raise ValueError(f"TrainSpec.trace_episodes must lie in [0, {self.episodes}), got {bad}")
+        if len(set(self.trace_episodes)) != len(self.trace_episodes):
+            raise ValueError(f"TrainSpec.trace_episodes must not repeat, got {self.trace_episodes}")
 
     @property
     def words_per_step(self) -> int:
-        """uint32 random words one step draws: J for the next actions, J for
-        the first actions of a new episode, and the goal's uniforms."""
-        return 2 * self.env.n_joints + self.env.n_goal_uniforms
+        """uint32 random words one loop iteration draws: one per agent."""
+        return self.env.n_joints
 
 
 class Params(NamedTuple):
@@ -55,16 +56,26 @@ class Params(NamedTuple):
 
 
 class RunState(NamedTuple):
-    """Carry of one run. Shapes: J joints, S states, A actions, K episodes."""
+    """Carry of one run. Shapes: J joints, S states, A actions, K episodes.
+
+    An iteration of the loop is either a *step* (apply the actions, reward,
+    TD update) or, right after an episode ended (``fresh``), the *reset* of
+    the next episode (new goal, start pose, first actions). Both share one
+    forward-kinematics, observation and action-selection pass.
+    """
 
     key: jax.Array
-    n: jnp.ndarray  # int32, steps taken so far (indexes the random draws)
+    n: jnp.ndarray  # int32 iterations so far (indexes the random draws)
+    fresh: jnp.ndarray  # bool: this iteration resets for episode ``ep``
     env: EnvState
     obs: jnp.ndarray  # [J] int32
     act: jnp.ndarray  # [J] int32 action to take next
     ep: jnp.ndarray  # int32 current episode
     ret: jnp.ndarray  # float32 return of the current episode so far
     q: jnp.ndarray  # [J, S, A] float32
+    goals: jnp.ndarray  # [K, 3] float32 goal of every episode
+    epsilon: jnp.ndarray  # [K] float32 epsilon of every episode
+    alpha: jnp.ndarray  # [K] float32 learning rate of every episode
     steps: jnp.ndarray  # [K] int32
     success: jnp.ndarray  # [K] bool
     returns: jnp.ndarray  # [K] float32
@@ -96,10 +107,26 @@ class TrainResult(NamedTuple):
     trace_goal: jnp.ndarray
 
 
+# Draw indices at and above this one are the episodes' goals (index
+# GOAL_DRAW + e); the loop's iterations use 0, 1, 2, ...
+GOAL_DRAW = 1 << 31
+
+
 def draw_words(key, index, n_words: int) -> jnp.ndarray:
-    """The uint32 words of draw ``index`` of a run: index 0 is the initial
-    reset, index n + 1 is step n. A NumPy reference replays these."""
-    return jax.random.bits(jax.random.fold_in(key, index), (n_words,), jnp.uint32)
+    """The uint32 words of draw ``index`` of a run: iteration n of the loop
+    uses draw n (its J words choose the J actions); the goal of episode e
+    uses draw GOAL_DRAW + e. One unrolled Threefry evaluation
+    (:mod:`dmarl_jax.random`); a NumPy reference replays these."""
+    return random.draw_words(key, index, n_words)
+
+
+def episode_goals(spec: TrainSpec, key, params: Params) -> jnp.ndarray:
+    """[K, 3] the goals of a run's K episodes, each from its own draw."""
+    env = ReachEnv(spec.env)
+    G = spec.env.n_goal_uniforms
+    idx = jnp.uint32(GOAL_DRAW) + jnp.arange(spec.episodes, dtype=jnp.uint32)
+    words = jax.vmap(lambda i: draw_words(key, i, G))(idx)
+    return jax.vmap(lambda w: env.sample_goal(uniforms_from_bits(w), params.env))(words)
 
 
 def _select(q, obs, epsilon, words):
@@ -109,7 +136,8 @@ def _select(q, obs, epsilon, words):
 
 
 def make_step(spec: TrainSpec):
-    """Returns ``step(state, params) -> state`` for one run (vmappable)."""
+    """Returns ``step(state, params) -> state``: one loop iteration of one
+    run (vmappable)."""
     env = ReachEnv(spec.env)
     J, K = spec.env.n_joints, spec.episodes
     S = spec.env.n_states
@@ -122,67 +150,65 @@ def make_step(spec: TrainSpec):
         return jnp.where(jnp.any(hit), jnp.argmax(hit), n_trace)  # n_trace: dropped
 
     def step(st: RunState, params: Params) -> RunState:
-        ap = params.agent
+        ep_p = params.env
         active = st.ep < K
-        words = draw_words(st.key, st.n + 1, spec.words_per_step)
-        eps = schedules.exponential(ap.epsilon, ap.epsilon_decay, ap.epsilon_min)(st.ep)
-        alpha = schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min)(st.ep)
+        fresh = st.fresh
+        words = draw_words(st.key, st.n, J)
+        ep_c = jnp.minimum(st.ep, K - 1)
+        eps, alpha, goal_new = st.epsilon[ep_c], st.alpha[ep_c], st.goals[ep_c]
 
-        env_next, pos, r, term, trunc, dist = env.transition(st.env, st.act, params.env)
-        obs_next = env.observe(env_next, params.env, pos)
-        act_next = _select(st.q, obs_next, eps, words[:J])
+        # A step moves the joints; a reset puts them at the start pose.
+        q_start = ep_p.robot.home if spec.env.start == "home" else st.env.q
+        q_new = jnp.where(fresh, q_start, env.move(st.env.q, st.act, ep_p))
+        goal = jnp.where(fresh, goal_new, st.env.goal)
+        t = jnp.where(fresh, 0, st.env.t + 1)
+        pos = env.position(EnvState(q_new, goal, t), ep_p)
+        dist = jnp.sqrt(jnp.sum(jnp.square(goal - pos)))
+        reached, truncated, r = env.outcome(q_new, t, dist, ep_p)
+        is_step = active & ~fresh
+        term = reached & is_step
+        trunc = truncated & is_step
+        env_new = EnvState(q=q_new, goal=goal, t=t)
+        obs_new = env.observe(env_new, ep_p, pos)
+        act_new = _select(st.q, obs_new, eps, words)
 
         # TD update of every agent with the shared reward; no bootstrap at
-        # termination, bootstrap at truncation.
+        # termination, bootstrap at truncation; none in a reset iteration.
         q_sa = st.q[joints, st.obs, st.act]
-        discount = jnp.where(term, 0.0, ap.gamma)
+        discount = jnp.where(term, 0.0, params.agent.gamma)
         if spec.learner == "q_learning":
-            boot = jnp.max(st.q[joints, obs_next, :], axis=-1)
+            boot = jnp.max(st.q[joints, obs_new, :], axis=-1)
         else:
-            boot = st.q[joints, obs_next, act_next]
+            boot = st.q[joints, obs_new, act_new]
         delta = r + discount * boot - q_sa
-        inc = agents.learning_step(spec.learner, delta, alpha, ap.alpha_neg)
-        s_idx = jnp.where(active, st.obs, S)  # out of bounds: dropped when done
+        inc = agents.learning_step(spec.learner, delta, alpha, params.agent.alpha_neg)
+        s_idx = jnp.where(is_step, st.obs, S)  # out of bounds: dropped
         q = st.q.at[joints, s_idx, st.act].add(inc, mode="drop")
 
         ended = term | trunc
-        ret = st.ret + r
-        log_idx = jnp.where(active & ended, st.ep, K)
-        steps = st.steps.at[log_idx].set(env_next.t, mode="drop")
+        ret = st.ret + jnp.where(is_step, r, 0.0)
+        log_idx = jnp.where(ended, st.ep, K)
+        steps = st.steps.at[log_idx].set(t, mode="drop")
         success = st.success.at[log_idx].set(term, mode="drop")
         returns = st.returns.at[log_idx].set(ret, mode="drop")
         final_distance = st.final_distance.at[log_idx].set(dist, mode="drop")
-
-        # A new episode starts with the updated tables.
-        u_goal = uniforms_from_bits(words[2 * J:])
-        env_reset = env.reset_from_uniforms(u_goal, params.env, env_next.q)
-        pos_reset = env.position(env_reset, params.env)
-        obs_reset = env.observe(env_reset, params.env, pos_reset)
-        eps_reset = schedules.exponential(ap.epsilon, ap.epsilon_decay, ap.epsilon_min)(st.ep + 1)
-        act_reset = _select(q, obs_reset, eps_reset, words[J:2 * J])
-        start_idx = jnp.where(active & ended, st.ep + 1, K)
-        start_distance = st.start_distance.at[start_idx].set(
-            jnp.sqrt(jnp.sum(jnp.square(env_reset.goal - pos_reset))), mode="drop")
+        start_distance = st.start_distance.at[jnp.where(active & fresh, st.ep, K)].set(
+            dist, mode="drop")
 
         trace_q, trace_goal = st.trace_q, st.trace_goal
         if n_trace:
-            trace_q = trace_q.at[jnp.where(active, trace_slot(st.ep), n_trace), env_next.t].set(
-                env_next.q, mode="drop")
-            new_slot = jnp.where(active & ended, trace_slot(st.ep + 1), n_trace)
-            trace_q = trace_q.at[new_slot, 0].set(env_reset.q, mode="drop")
-            trace_goal = trace_goal.at[new_slot].set(env_reset.goal, mode="drop")
+            slot = jnp.where(active, trace_slot(st.ep), n_trace)
+            trace_q = trace_q.at[slot, t].set(q_new, mode="drop")
+            trace_goal = trace_goal.at[jnp.where(fresh, slot, n_trace)].set(goal, mode="drop")
 
-        pick = lambda a, b: jnp.where(ended, a, b)
         keep = lambda new, old: jnp.where(active, new, old)
-        env_state = jax.tree.map(lambda a, b, old: keep(pick(a, b), old),
-                                 env_reset, env_next, st.env)
-        return RunState(
-            key=st.key,
+        return st._replace(
             n=st.n + active.astype(jnp.int32),
-            env=env_state,
-            obs=keep(pick(obs_reset, obs_next), st.obs),
-            act=keep(pick(act_reset, act_next), st.act),
-            ep=st.ep + (active & ended).astype(jnp.int32),
+            fresh=keep(ended, fresh),
+            env=jax.tree.map(keep, env_new, st.env),
+            obs=keep(obs_new, st.obs),
+            act=keep(act_new, st.act),
+            ep=st.ep + ended.astype(jnp.int32),
             ret=keep(jnp.where(ended, 0.0, ret), st.ret),
             q=q, steps=steps, success=success, returns=returns,
             final_distance=final_distance, start_distance=start_distance,
@@ -193,33 +219,28 @@ def make_step(spec: TrainSpec):
 
 
 def make_init(spec: TrainSpec):
-    """Returns ``init(key, params) -> RunState`` for one run."""
-    env = ReachEnv(spec.env)
+    """Returns ``init(key, params) -> RunState`` for one run: its first
+    iteration is the reset of episode 0."""
     J, K, S, A = spec.env.n_joints, spec.episodes, spec.env.n_states, spec.env.n_actions
     n_trace = len(spec.trace_episodes)
 
     def init(key, params: Params) -> RunState:
         ap = params.agent
-        words = draw_words(key, 0, spec.words_per_step)
-        q = jnp.full((J, S, A), ap.q_init, jnp.float32)
-        env_state = env.reset_from_uniforms(uniforms_from_bits(words[2 * J:]), params.env)
-        pos = env.position(env_state, params.env)
-        obs = env.observe(env_state, params.env, pos)
-        act = _select(q, obs, ap.epsilon, words[J:2 * J])
-        trace_q = jnp.full((n_trace, spec.env.max_steps + 1, J), jnp.nan, jnp.float32)
-        trace_goal = jnp.full((n_trace, 3), jnp.nan, jnp.float32)
-        if n_trace and spec.trace_episodes[0] == 0:
-            trace_q = trace_q.at[0, 0].set(env_state.q)
-            trace_goal = trace_goal.at[0].set(env_state.goal)
-        start_distance = jnp.zeros((K,), jnp.float32).at[0].set(
-            jnp.sqrt(jnp.sum(jnp.square(env_state.goal - pos))))
+        ep = jnp.arange(K)
+        goals = episode_goals(spec, key, params)
         return RunState(
-            key=key, n=jnp.zeros((), jnp.int32), env=env_state, obs=obs, act=act,
-            ep=jnp.zeros((), jnp.int32), ret=jnp.zeros((), jnp.float32), q=q,
+            key=key, n=jnp.zeros((), jnp.int32), fresh=jnp.ones((), bool),
+            env=EnvState(q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32)),
+            obs=jnp.zeros((J,), jnp.int32), act=jnp.zeros((J,), jnp.int32),
+            ep=jnp.zeros((), jnp.int32), ret=jnp.zeros((), jnp.float32),
+            q=jnp.full((J, S, A), ap.q_init, jnp.float32), goals=goals,
+            epsilon=schedules.exponential(ap.epsilon, ap.epsilon_decay, ap.epsilon_min)(ep),
+            alpha=schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min)(ep),
             steps=jnp.zeros((K,), jnp.int32), success=jnp.zeros((K,), bool),
             returns=jnp.zeros((K,), jnp.float32),
-            final_distance=jnp.zeros((K,), jnp.float32), start_distance=start_distance,
-            trace_q=trace_q, trace_goal=trace_goal,
+            final_distance=jnp.zeros((K,), jnp.float32), start_distance=jnp.zeros((K,), jnp.float32),
+            trace_q=jnp.full((n_trace, spec.env.max_steps + 1, J), jnp.nan, jnp.float32),
+            trace_goal=jnp.full((n_trace, 3), jnp.nan, jnp.float32),
         )
 
     return init
@@ -230,7 +251,8 @@ def _result(spec: TrainSpec, st: RunState) -> TrainResult:
     return TrainResult(
         steps=st.steps, success=st.success, returns=st.returns,
         final_distance=st.final_distance, start_distance=st.start_distance,
-        total_steps=st.n, q_tables=q, trace_q=st.trace_q, trace_goal=st.trace_goal,
+        total_steps=jnp.sum(st.steps, axis=-1), q_tables=q, trace_q=st.trace_q,
+        trace_goal=st.trace_goal,
     )
 
 
@@ -245,13 +267,23 @@ def make_train_batch(spec: TrainSpec):
     step count, not K x max_steps. Each run's numbers depend only on its own
     key and params, never on the batch it is in.
     """
-    step = jax.vmap(make_step(spec))
     init = jax.vmap(make_init(spec))
     K = spec.episodes
+    # Layout: per-joint state and params keep the batch axis last, so that a
+    # joint's values over all runs are one contiguous vector (the per-run
+    # code slices joints); tables and logs keep it first, so that one run's
+    # row of actions is contiguous for its gathers and scatters.
+    state_axes = RunState(key=0, n=0, fresh=0, env=EnvState(q=-1, goal=-1, t=0), obs=-1, act=-1,
+                          ep=0, ret=0, q=0, goals=0, epsilon=0, alpha=0, steps=0, success=0,
+                          returns=0, final_distance=0, start_distance=0, trace_q=0, trace_goal=0)
+    step = jax.vmap(make_step(spec), in_axes=(state_axes, -1), out_axes=state_axes)
+    to_last = lambda x: jnp.moveaxis(x, 0, -1)
 
     def run(keys, params):
         st = init(keys, params)
-        st = jax.lax.while_loop(lambda s: jnp.any(s.ep < K), lambda s: step(s, params), st)
+        st = st._replace(env=jax.tree.map(to_last, st.env), obs=to_last(st.obs), act=to_last(st.act))
+        params_t = jax.tree.map(to_last, params)
+        st = jax.lax.while_loop(lambda s: jnp.any(s.ep < K), lambda s: step(s, params_t), st)
         return _result(spec, st)
 
     def train_batch(keys, params: Params) -> TrainResult:

@@ -13,12 +13,10 @@ agree to a tolerance while discrete ones (actions, episode lengths,
 successes) agree exactly unless a comparison lands within an ulp of its
 threshold (a sign of the goal error, the tolerance, a Q-value tie).
 
-Layout of the words of one draw (index 0: the initial reset; index n + 1:
-step n, n counting the steps of the whole run):
-
-* ``[0:J]`` epsilon-greedy words for the next actions a' chosen at s';
-* ``[J:2J]`` words for the first actions of a new episode;
-* ``[2J:]`` the goal's uniforms.
+Draws: the goal of episode e comes from draw ``GOAL_DRAW + e`` (its
+uniforms); the library's loop iterations use draws 0, 1, 2, ... in order,
+one per iteration, and an iteration either starts an episode (its J words
+choose the first actions) or takes a step (its J words choose a' at s').
 """
 
 from __future__ import annotations
@@ -60,6 +58,7 @@ class DHRobot:
 
     @property
     def n_joints(self) -> int:
+        """Number of joints J."""
         return len(self.a)
 
 
@@ -151,9 +150,11 @@ class Notes:
     events: dict = dataclasses.field(default_factory=dict)
 
     def margin(self, name: str, value: float):
+        """Records a decision ``value`` away from its threshold."""
         self.margins[name] = min(self.margins.get(name, math.inf), float(value))
 
     def count(self, name: str, happened: bool = True):
+        """Counts branch ``name`` when it ``happened``."""
         self.events[name] = self.events.get(name, 0) + int(bool(happened))
 
 
@@ -203,6 +204,7 @@ def observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes=None) -> l
 
 
 def n_states(n_bins: int) -> int:
+    """States of one agent's table: 27 reaching indices times its bins."""
     return 27 * max(n_bins, 1)
 
 
@@ -210,6 +212,9 @@ def n_states(n_bins: int) -> int:
 
 @dataclasses.dataclass
 class RewardCfg:
+    """The [reward] section in float32, the split betas and exponents
+    resolved (each defaults to the shared ``beta`` / ``n``)."""
+
     kind: str
     goal_beta: np.float32
     goal_n: np.float32
@@ -224,6 +229,7 @@ class RewardCfg:
 
 
 def reward_from_config(cfg: dict) -> RewardCfg:
+    """The reward parameters of a validated config."""
     rw = cfg["reward"]
     pick = lambda k, fallback: F32(rw[k] if rw[k] is not None else rw[fallback])
     return RewardCfg(
@@ -353,7 +359,7 @@ class LibraryWords:
         self._draw = jax.jit(draw_words, static_argnums=2)
 
     def __call__(self, key, index: int, n_words: int) -> np.ndarray:
-        return np.asarray(self._draw(key, int(index), int(n_words)), dtype=np.uint32)
+        return np.asarray(self._draw(key, np.uint32(index), int(n_words)), dtype=np.uint32)
 
 
 def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
@@ -388,7 +394,7 @@ def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
 
     goal_mode = env["goal"]
     n_goal_u = J if goal_mode == "joints" else 2
-    n_words = 2 * J + n_goal_u
+    n_words = J
     g_lo = robot.lower if env["goal_q_low"] is None else f32(np.broadcast_to(f32(env["goal_q_low"]), (J,)))
     g_hi = robot.upper if env["goal_q_high"] is None else f32(np.broadcast_to(f32(env["goal_q_high"]), (J,)))
     goal_z = end_effector(robot, robot.home)[2] if env["goal_z"] == "home" else F32(env["goal_z"])
@@ -427,22 +433,27 @@ def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
     goals = np.zeros((K, 3), F32)
     trajectories, actions = [], []
 
-    # Draw 0 starts episode 0; the step that ends episode e starts e + 1.
-    n = 0
-    w = words_fn(key, 0, n_words)
-    goal, q = sample_goal(w[2 * J:]), robot.home.copy()
+    from dmarl_jax.train import GOAL_DRAW  # noqa: PLC0415 (a constant, not logic)
+
+    n = 0  # the library's iteration counter: one draw per iteration
+    q = robot.home.copy()
     for e in range(K):
+        goal = sample_goal(words_fn(key, GOAL_DRAW + e, n_goal_u))
+        if env["start"] == "home":
+            q = robot.home.copy()
         # Initialise s; choose a from s with the policy derived from Q.
+        w = words_fn(key, n, n_words)
+        n += 1
         pos = end_effector(robot, q)
         out_start[e], goals[e] = distance(goal, pos), goal
         s = observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes)
-        a = select(Q, s, eps_of(e), w[J:2 * J])
+        a = select(Q, s, eps_of(e), w[:J])
         alpha = schedule(ag["alpha"], ag["alpha_decay"], ag["alpha_min"], e)
         eps = eps_of(e)
         ret, t = F32(0), 0
         traj, acts = [q.copy()], []
         while True:
-            w = words_fn(key, n + 1, n_words)
+            w = words_fn(key, n, n_words)
             n += 1
             # Take action a, observe r, s'.
             q_free = f32(q + f32(increments[a] * step))
@@ -479,15 +490,10 @@ def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
         out_steps[e], out_success[e], out_returns[e], out_final[e] = t, reached, ret, dist
         trajectories.append(np.stack(traj))
         actions.append(np.asarray(acts, np.int32))
-        # The next episode: a new goal from the words of this last step;
-        # 'continue' starts from where this one ended.
-        goal = sample_goal(w[2 * J:])
-        if env["start"] == "home":
-            q = robot.home.copy()
 
     return ReferenceResult(
         steps=out_steps, success=out_success, returns=out_returns, final_distance=out_final,
-        start_distance=out_start, total_steps=n, q_tables=Q, goals=goals,
+        start_distance=out_start, total_steps=int(out_steps.sum()), q_tables=Q, goals=goals,
         trajectories=trajectories, actions=actions,
         margins=notes.margins, events=notes.events,
     )

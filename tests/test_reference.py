@@ -45,7 +45,7 @@ CASES = {
          "observation": {"joint_bins": 2, "angle": "relative"},
          "actions": {"step": [0.1, 0.1, 0.1, 0.5]},
          "agent": {"epsilon": 0.1, "epsilon_decay": 0.99}},
-        (0, 2, 3), ("explored", "informed_greedy", "elbow_blocked", "limited")),
+        (2, 4, 5), ("explored", "informed_greedy", "elbow_blocked", "limited")),
     # Clipped 4-link chain, discrete reward, Q-learning, episodes continuing
     # from the last pose, a dead zone in the reaching index.
     "chain_discrete_q_learning_continue": (
@@ -57,7 +57,7 @@ CASES = {
          "actions": {"step": 0.2, "increments": [-1.0, 0.0, 1.0]},
          "agent": {"learner": "q_learning", "epsilon": 0.3, "epsilon_decay": 0.8,
                    "alpha": 0.5, "gamma": 0.9}},
-        (1, 4), ("explored", "informed_greedy", "limited")),
+        (0, 2), ("explored", "informed_greedy", "limited")),
     # Goal index only, hysteretic rates, split goal/step betas, eq. (5) epsilon,
     # a goal box and an optimistic q_init.
     "planar_hysteretic_goal_box": (
@@ -68,7 +68,7 @@ CASES = {
          "actions": {"step": 0.3},
          "agent": {"learner": "hysteretic", "alpha": 0.4, "alpha_neg": 0.05,
                    "epsilon": 0.1, "q_init": 1.0}},
-        (0, 4), ("explored", "informed_greedy", "limited")),
+        (0, 2), ("explored", "informed_greedy", "limited")),
 }
 
 
@@ -79,6 +79,7 @@ def words():
 
 
 def _library(cfg, seeds, trace_episodes):
+    """[(key, TrainResult as NumPy)] of one compiled run per seed."""
     spec = config.train_spec(cfg, trace_episodes=trace_episodes, return_q=True)
     run = jax.jit(train.make_train(spec))
     params = config.params(cfg)
@@ -87,17 +88,42 @@ def _library(cfg, seeds, trace_episodes):
 
 
 def _assert_stable(r: ref.ReferenceResult, label: str):
+    """No discrete decision of the run lies within rounding of its threshold."""
     close = {k: v for k, v in r.margins.items() if v < MIN_MARGINS[k]}
     assert not close, f"{label}: a decision lies within rounding of its threshold {close}; pick another seed"
 
 
-def _assert_same_run(out: train.TrainResult, r: ref.ReferenceResult, label: str):
+def _actions_from_path(path: np.ndarray, cfg: dict) -> np.ndarray:
+    """[T, J] actions the library took, read off its joint path [T + 1, J]
+    (the increment each joint moved by); -1 where a wrap or a clip to a
+    limit hides which action it was."""
+    robot = ref.robot_from_config(cfg)
+    inc = np.atleast_1d(np.asarray(cfg["actions"]["increments"], np.float64))
+    step = np.broadcast_to(np.asarray(cfg["actions"]["step"], np.float64), (robot.n_joints,))
+    moved = np.diff(path.astype(np.float64), axis=0) / step
+    k = np.argmin(np.abs(moved[..., None] - inc), axis=-1)
+    after = path[1:]
+    at_limit = ~robot.wrap & ((after <= robot.lower) | (after >= robot.upper))
+    hidden = (np.abs(moved - inc[k]) > 1e-3) | at_limit
+    return np.where(hidden, -1, k)
+
+
+def _assert_same_run(out: train.TrainResult, r: ref.ReferenceResult, cfg: dict, label: str):
     np.testing.assert_array_equal(out.steps, r.steps, err_msg=label)
     np.testing.assert_array_equal(out.success, r.success, err_msg=label)
     assert int(out.total_steps) == r.total_steps, label
+    visible = 0
     for e, traj in enumerate(r.trajectories):
-        np.testing.assert_array_equal(out.trace_q[e, :len(traj)], traj, err_msg=f"{label} episode {e}")
+        path = out.trace_q[e, :len(traj)]
+        np.testing.assert_array_equal(path, traj, err_msg=f"{label} episode {e}")
         assert np.all(np.isnan(out.trace_q[e, len(traj):])), f"{label} episode {e}"
+        acts = _actions_from_path(path, cfg)
+        seen = acts >= 0
+        np.testing.assert_array_equal(acts[seen], r.actions[e][seen], err_msg=f"{label} episode {e}")
+        visible += seen.mean() / len(r.trajectories)
+    # Limits hide some actions (SCARA's d4 starts at its upper limit), but
+    # most of the sequence is compared directly.
+    assert visible > 0.6, (label, visible)
     np.testing.assert_allclose(out.trace_goal, r.goals, rtol=0, atol=1e-4, err_msg=label)
     np.testing.assert_allclose(out.returns, r.returns, rtol=1e-4, atol=1e-4, err_msg=label)
     np.testing.assert_allclose(out.final_distance, r.final_distance, rtol=1e-4, atol=1e-4, err_msg=label)
@@ -108,6 +134,7 @@ def _assert_same_run(out: train.TrainResult, r: ref.ReferenceResult, label: str)
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_training_run_matches_numpy_reference(case, words):
+    """Every episode of the library's run is the reference's, step by step."""
     raw, seeds, required = CASES[case]
     cfg = config.validate(raw, case)
     K = cfg["experiment"]["episodes"]
@@ -117,7 +144,7 @@ def test_training_run_matches_numpy_reference(case, words):
         r = ref.run_reference(cfg, key, words)
         label = f"{case} key {jax.random.key_data(key)}"
         _assert_stable(r, label)
-        _assert_same_run(out, r, label)
+        _assert_same_run(out, r, cfg, label)
         successes += int(r.success.sum())
         truncations += int((~r.success).sum())
         for name in events:
