@@ -218,30 +218,41 @@ def make_step(spec: TrainSpec):
     return step
 
 
+def episode_tables(spec: TrainSpec, key, params: Params):
+    """(goals [K, 3], epsilon [K], alpha [K]) of a run's K episodes."""
+    ap = params.agent
+    ep = jnp.arange(spec.episodes)
+    return (episode_goals(spec, key, params),
+            schedules.exponential(ap.epsilon, ap.epsilon_decay, ap.epsilon_min)(ep),
+            schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min)(ep))
+
+
+def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
+    """A run before its first iteration (which resets for episode 0)."""
+    J, K, S, A = spec.env.n_joints, spec.episodes, spec.env.n_states, spec.env.n_actions
+    n_trace = len(spec.trace_episodes)
+    goals, epsilon, alpha = tables
+    return RunState(
+        key=key, n=jnp.zeros((), jnp.int32), fresh=jnp.ones((), bool),
+        env=EnvState(q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32)),
+        obs=jnp.zeros((J,), jnp.int32), act=jnp.zeros((J,), jnp.int32),
+        ep=jnp.zeros((), jnp.int32), ret=jnp.zeros((), jnp.float32),
+        q=jnp.full((J, S, A), params.agent.q_init, jnp.float32),
+        goals=goals, epsilon=epsilon, alpha=alpha,
+        steps=jnp.zeros((K,), jnp.int32), success=jnp.zeros((K,), bool),
+        returns=jnp.zeros((K,), jnp.float32),
+        final_distance=jnp.zeros((K,), jnp.float32), start_distance=jnp.zeros((K,), jnp.float32),
+        trace_q=jnp.full((n_trace, spec.env.max_steps + 1, J), jnp.nan, jnp.float32),
+        trace_goal=jnp.full((n_trace, 3), jnp.nan, jnp.float32),
+    )
+
+
 def make_init(spec: TrainSpec):
     """Returns ``init(key, params) -> RunState`` for one run: its first
     iteration is the reset of episode 0."""
-    J, K, S, A = spec.env.n_joints, spec.episodes, spec.env.n_states, spec.env.n_actions
-    n_trace = len(spec.trace_episodes)
 
     def init(key, params: Params) -> RunState:
-        ap = params.agent
-        ep = jnp.arange(K)
-        goals = episode_goals(spec, key, params)
-        return RunState(
-            key=key, n=jnp.zeros((), jnp.int32), fresh=jnp.ones((), bool),
-            env=EnvState(q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32)),
-            obs=jnp.zeros((J,), jnp.int32), act=jnp.zeros((J,), jnp.int32),
-            ep=jnp.zeros((), jnp.int32), ret=jnp.zeros((), jnp.float32),
-            q=jnp.full((J, S, A), ap.q_init, jnp.float32), goals=goals,
-            epsilon=schedules.exponential(ap.epsilon, ap.epsilon_decay, ap.epsilon_min)(ep),
-            alpha=schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min)(ep),
-            steps=jnp.zeros((K,), jnp.int32), success=jnp.zeros((K,), bool),
-            returns=jnp.zeros((K,), jnp.float32),
-            final_distance=jnp.zeros((K,), jnp.float32), start_distance=jnp.zeros((K,), jnp.float32),
-            trace_q=jnp.full((n_trace, spec.env.max_steps + 1, J), jnp.nan, jnp.float32),
-            trace_goal=jnp.full((n_trace, 3), jnp.nan, jnp.float32),
-        )
+        return initial_state(spec, key, params, episode_tables(spec, key, params))
 
     return init
 
@@ -256,16 +267,31 @@ def _result(spec: TrainSpec, st: RunState) -> TrainResult:
     )
 
 
-def make_train_batch(spec: TrainSpec):
-    """Returns ``train_batch(keys [B], params [B, ...]) -> TrainResult [B]``.
+# RunState fields whose batch axis is last in the batched loop (see
+# make_train_batch); all others have it first.
+_LANES_LAST = ("env", "obs", "act")
 
-    All B runs advance one step per iteration of a single ``while_loop``; a
-    run that ends an episode starts its next one in the same iteration, and a
-    run that has finished its K episodes is frozen (its updates are dropped,
-    never written as a masked copy of its tables). The loop stops as soon as
-    every run has its K episodes, so its length is the longest run's total
-    step count, not K x max_steps. Each run's numbers depend only on its own
-    key and params, never on the batch it is in.
+
+def _get_lane(st: RunState, lane) -> RunState:
+    """One run's state out of the batched loop's layout."""
+    return RunState(**{f: jax.tree.map((lambda x: x[..., lane]) if f in _LANES_LAST else (lambda x: x[lane]),
+                                       getattr(st, f)) for f in RunState._fields})
+
+
+def make_train_batch(spec: TrainSpec, lanes: int | None = None):
+    """Returns ``train_batch(keys [N], params [N, ...]) -> TrainResult [N]``.
+
+    Runs advance one step per iteration of a single ``while_loop``, on
+    ``lanes`` vector lanes (default: one lane per run). A run that ends an
+    episode starts its next one at its next iteration; a run that has its K
+    episodes is frozen (its updates are dropped, never written as a masked
+    copy of its tables). With one lane per run the loop stops when every run
+    is done, so its length is the longest run's step count, not
+    K x max_steps. With fewer lanes than runs, a lane whose run is done
+    hands its results over and starts the next waiting run, so lanes stay
+    busy while slow runs finish (lockstep otherwise idles the lanes of the
+    fast runs). Either way each run's numbers depend only on its own key and
+    params: never on the batch, the lane it ran on, or the lane count.
     """
     init = jax.vmap(make_init(spec))
     K = spec.episodes
@@ -273,27 +299,81 @@ def make_train_batch(spec: TrainSpec):
     # joint's values over all runs are one contiguous vector (the per-run
     # code slices joints); tables and logs keep it first, so that one run's
     # row of actions is contiguous for its gathers and scatters.
-    state_axes = RunState(key=0, n=0, fresh=0, env=EnvState(q=-1, goal=-1, t=0), obs=-1, act=-1,
-                          ep=0, ret=0, q=0, goals=0, epsilon=0, alpha=0, steps=0, success=0,
-                          returns=0, final_distance=0, start_distance=0, trace_q=0, trace_goal=0)
+    state_axes = RunState(**{f: -1 for f in _LANES_LAST}, **{
+        f: 0 for f in RunState._fields if f not in _LANES_LAST})
     step = jax.vmap(make_step(spec), in_axes=(state_axes, -1), out_axes=state_axes)
     to_last = lambda x: jnp.moveaxis(x, 0, -1)
 
-    def run(keys, params):
-        st = init(keys, params)
-        st = st._replace(env=jax.tree.map(to_last, st.env), obs=to_last(st.obs), act=to_last(st.act))
+    def to_layout(st):
+        return st._replace(**{f: jax.tree.map(to_last, getattr(st, f)) for f in _LANES_LAST})
+
+    def run_all(keys, params):
+        st = to_layout(init(keys, params))
         params_t = jax.tree.map(to_last, params)
         st = jax.lax.while_loop(lambda s: jnp.any(s.ep < K), lambda s: step(s, params_t), st)
         return _result(spec, st)
 
+    def run_lanes(keys, params, L):
+        N = keys.shape[0]
+        # Per-episode tables of every run, computed up front as one batch
+        # (not lane by lane: a batch of one would round its sin/cos
+        # differently, see train_batch).
+        tables = jax.vmap(lambda k, p: episode_tables(spec, k, p))(keys, params)
+        first = lambda tree, i: jax.tree.map(lambda x: x[i], tree)
+        st = to_layout(jax.vmap(lambda k, p, t: initial_state(spec, k, p, t))(
+            keys[:L], first(params, slice(0, L)), first(tables, slice(0, L))))
+        params_t = jax.tree.map(lambda x: to_last(x[:L]), params)
+        template = _result(spec, _get_lane(st, 0))
+        out = jax.tree.map(lambda x: jnp.zeros((N,) + x.shape, x.dtype), template)
+
+        def run_until_a_run_finishes(st, params_t, lane_run):
+            def busy(s):
+                return ~jnp.any((s.ep >= K) & (lane_run >= 0)) & jnp.any(s.ep < K)
+            return jax.lax.while_loop(busy, lambda s: step(s, params_t), st)
+
+        def body(c):
+            st, params_t, lane_run, next_run, done, out = c
+            st = run_until_a_run_finishes(st, params_t, lane_run)
+            # Hand over one finished run; every write below touches one lane,
+            # in place (no branch, no buffer copy). The steps in between run
+            # in the inner loop above, free of this bookkeeping.
+            finished = (st.ep >= K) & (lane_run >= 0)
+            any_finished = jnp.any(finished)
+            lane = jnp.argmax(finished)
+            here = _get_lane(st, lane)
+            dest = jnp.where(any_finished, lane_run[lane], N)
+            out = jax.tree.map(lambda o, v: o.at[dest].set(v, mode="drop"), out, _result(spec, here))
+            refill = any_finished & (next_run < N)
+            nr = jnp.minimum(next_run, N - 1)
+            p_new = first(params, nr)
+            new = initial_state(spec, keys[nr], p_new, first(tables, nr))
+            pick = lambda a, b: jnp.where(refill, a, b)
+            new = jax.tree.map(pick, new, here)
+            st = RunState(**{
+                f: (jax.tree.map(lambda x, v: x.at[..., lane].set(v), getattr(st, f), getattr(new, f))
+                    if f in _LANES_LAST else getattr(st, f).at[lane].set(getattr(new, f)))
+                for f in RunState._fields})
+            params_t = jax.tree.map(lambda x, v: x.at[..., lane].set(pick(v, x[..., lane])),
+                                    params_t, p_new)
+            lane_run = lane_run.at[lane].set(
+                jnp.where(any_finished, jnp.where(refill, nr, -1), lane_run[lane]))
+            return (st, params_t, lane_run, next_run + refill.astype(jnp.int32),
+                    done + any_finished.astype(jnp.int32), out)
+
+        carry = (st, params_t, jnp.arange(L, dtype=jnp.int32), jnp.int32(L), jnp.int32(0), out)
+        return jax.lax.while_loop(lambda c: c[4] < N, body, carry)[5]
+
     def train_batch(keys, params: Params) -> TrainResult:
-        if keys.shape[0] == 1:
+        N = keys.shape[0]
+        if N == 1:
             # XLA compiles a batch of one as scalar code whose sin/cos round
             # differently from the vectorised code of larger batches; running
             # the run twice keeps its numbers bit-identical to any batch.
             pair = jax.tree.map(lambda x: jnp.concatenate([x, x]), (keys, params))
-            return jax.tree.map(lambda x: x[:1], run(*pair))
-        return run(keys, params)
+            return jax.tree.map(lambda x: x[:1], run_all(*pair))
+        if lanes is None or lanes >= N:
+            return run_all(keys, params)
+        return run_lanes(keys, params, max(int(lanes), 2))
 
     return train_batch
 

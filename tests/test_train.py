@@ -132,3 +132,19 @@ def test_start_continue_starts_where_the_last_episode_ended():
     spec, p = build(cfg, trace_episodes=(1,))
     out = jax.jit(make_train(spec))(jax.random.key(0), p)
     np.testing.assert_array_equal(np.asarray(out.trace_q[0, 0]), np.asarray(p.env.robot.home))
+
+
+@pytest.mark.parametrize("lanes", [2, 5])
+def test_fewer_lanes_than_runs_gives_the_same_runs_bitwise(lanes):
+    """A lane that finishes its run starts the next waiting one; every run's
+    numbers stay those of the one-lane-per-run program."""
+    cfg = tiny(experiment={"episodes": 4})
+    spec, p = build(cfg, return_q=True, trace_episodes=(0, 2))
+    N = 11
+    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(5), i))(jnp.arange(N))
+    pb = jax.tree.map(lambda x: jnp.broadcast_to(x, (N,) + x.shape), p)
+    pb = pb._replace(agent=pb.agent._replace(alpha=jnp.linspace(0.05, 0.9, N)))
+    ref = jax.jit(make_train_batch(spec))(keys, pb)
+    got = jax.jit(make_train_batch(spec, lanes=lanes))(keys, pb)
+    assert len(set(np.asarray(ref.total_steps).tolist())) > 1
+    assert_same(got, ref)
