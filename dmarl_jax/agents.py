@@ -7,14 +7,19 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-LEARNERS = ("sarsa", "q_learning", "hysteretic")
+LEARNERS = ("sarsa", "q_learning", "hysteretic", "hysteretic_q", "lenient")
+#: Learners whose TD target bootstraps on max_a Q(s', a) (the others on the
+#: SARSA target Q(s', a') of the action actually selected next).
+MAX_TARGET_LEARNERS = ("q_learning", "hysteretic_q", "lenient")
 
 
 class AgentParams(NamedTuple):
     """Traced learning parameters, float32 scalars.
 
-    alpha_neg is the learning rate for negative TD errors of ``hysteretic``
-    learners (Matignon et al., 2007); other learners ignore it.
+    alpha_neg is the learning rate for negative TD errors of the
+    ``hysteretic`` and ``hysteretic_q`` learners (Matignon et al., 2007);
+    lenient_k, lenient_decay and lenient_t0 are the ``lenient`` learner's
+    (:func:`lenient_step`); other learners ignore them.
     """
 
     alpha: jnp.ndarray
@@ -26,6 +31,9 @@ class AgentParams(NamedTuple):
     epsilon_decay: jnp.ndarray
     epsilon_min: jnp.ndarray
     q_init: jnp.ndarray
+    lenient_k: jnp.ndarray
+    lenient_decay: jnp.ndarray
+    lenient_t0: jnp.ndarray
 
 
 def sarsa_td_error(q_tm1, a_tm1, r_t, discount_t, q_t, a_t):
@@ -52,14 +60,57 @@ def q_learning_td_error(q_tm1, a_tm1, r_t, discount_t, q_t):
 def learning_step(learner: str, delta, alpha, alpha_neg):
     """The increment added to Q(s, a) for TD error ``delta``.
 
-    ``sarsa`` and ``q_learning``: alpha * delta. ``hysteretic``: alpha for
-    delta >= 0, alpha_neg (smaller) for delta < 0.
+    ``sarsa`` and ``q_learning``: alpha * delta. ``hysteretic`` (SARSA
+    target) and ``hysteretic_q`` (Q-learning target, as Matignon et al.
+    2007): alpha for delta >= 0, alpha_neg (smaller) for delta < 0: an agent
+    is slow to unlearn what a teammate's exploration made look bad.
+    ``lenient`` needs its temperature: see :func:`lenient_step`.
     """
-    if learner == "hysteretic":
+    if learner in ("hysteretic", "hysteretic_q"):
         return jnp.where(delta >= 0, alpha, alpha_neg) * delta
     if learner in ("sarsa", "q_learning"):
         return alpha * delta
+    if learner == "lenient":
+        raise ValueError("learner 'lenient' needs a temperature and a uniform: use lenient_step")
     raise ValueError(f"learner must be one of {LEARNERS}, got {learner!r}")
+
+
+_LOG2_E = 1.4426950408889634
+
+
+def leniency(temperature, k):
+    r"""Leniency :math:`l = 1 - e^{-k T(s, a)}` of a (state, action).
+
+    Computed with exp2 (XLA's CPU exp may round differently in vectorised
+    and scalar code, which would make a run depend on its batch size).
+    """
+    return 1.0 - jnp.exp2(-k * temperature * jnp.float32(_LOG2_E))
+
+
+def lenient_step(delta, alpha, temperature, k, u):
+    r"""Increment of a lenient learner (after Wei and Luke, JMLR 2016).
+
+    A positive TD error is always applied; a negative one only with
+    probability :math:`1 - l`, :math:`l = 1 - e^{-k T(s,a)}`: while
+    (s, a) is young (hot), a low return is blamed on the teammates'
+    exploration and forgiven; as T decays with visits the agent becomes an
+    ordinary Q-learner. Simplified from Wei and Luke's LMRL2: one
+    temperature per (agent, state, action), decayed geometrically on each
+    update of that entry (by the caller), no temperature diffusion to the
+    previous state and no leniency-dependent action selection.
+
+    Args:
+      delta: TD error (``lenient`` uses the Q-learning target).
+      alpha: learning rate.
+      temperature: T(s, a) before this visit.
+      k: leniency moderation factor.
+      u: a uniform in [0, 1).
+
+    Returns:
+      the increment: alpha * delta, or 0 for a forgiven negative error.
+    """
+    apply = (delta >= 0) | (u >= leniency(temperature, k))
+    return jnp.where(apply, alpha * delta, 0.0)
 
 
 _UNROLL_MAX_ACTIONS = 32

@@ -1,17 +1,42 @@
 """The [sweep] section of a config: grids, explicit lists and random samples
-of settings, each a dict of ``section.key`` overrides."""
+of settings, each a dict of ``section.key`` overrides, and the sweep
+engine's options (chunking, memory budget, time limit, plot axes, traces)."""
 
 from __future__ import annotations
 
 import itertools
 import json
+import math
 import zlib
 
 import numpy as np
 
 from dmarl_jax import config as config_mod
 
-SWEEP_KEYS = ("grid", "settings", "random", "samples", "sample_seed")
+MODE_KEYS = ("grid", "settings", "random")
+#: Options of the sweep engine that change no number of any run (a sweep
+#: resumed with other values of these still matches its manifest).
+ENGINE_KEYS = ("chunk_runs", "memory_gb", "max_hours", "plot_axes")
+SWEEP_KEYS = MODE_KEYS + ("samples", "sample_seed", "trace") + ENGINE_KEYS
+#: Most settings one experiment may hold (a guard against a typo such as a
+#: grid of 10^9 points, which would exhaust memory before any check ran).
+MAX_SETTINGS = 10**6
+
+
+def _int(raw, key, source, low, default):
+    v = raw.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int) or v < low:
+        raise config_mod.ConfigError(f"{source}: sweep.{key} must be an integer >= {low}, got {v!r}")
+    return v
+
+
+def _positive(raw, key, source):
+    v = raw.get(key)
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        raise config_mod.ConfigError(f"{source}: sweep.{key} must be a number > 0, got {v!r}")
+    return float(v)
 
 
 def validate_sweep(raw, source: str) -> dict:
@@ -20,7 +45,15 @@ def validate_sweep(raw, source: str) -> dict:
     ``grid``: a table ``{"section.key" = [values, ...]}``, crossed;
     ``settings``: a list of tables of overrides, used as given;
     ``random``: a table ``{"section.key" = [low, high]}`` sampled uniformly
-    ``samples`` times with ``sample_seed``. At most one of the three.
+    ``samples`` times with ``sample_seed``. At most one of the three (none:
+    one setting, the config itself).
+
+    Engine options: ``trace`` (record the joint paths of the last episodes;
+    default: only when the experiment has one setting), ``chunk_runs``
+    (runs per compiled call; 0 or absent: from the memory budget),
+    ``memory_gb`` (memory the sweep may use; default: half of what is
+    free), ``max_hours`` (refuse a sweep whose worst case would take
+    longer; default 24), ``plot_axes`` (two swept keys for the heatmap).
     """
     C = config_mod
     if not isinstance(raw, dict):
@@ -29,10 +62,10 @@ def validate_sweep(raw, source: str) -> dict:
         if k not in SWEEP_KEYS:
             raise C.ConfigError(f"{source}: unknown key sweep.{k}{C._suggest(k, SWEEP_KEYS)}; "
                                 f"allowed: {', '.join(SWEEP_KEYS)}")
-    modes = [k for k in ("grid", "settings", "random") if k in raw]
-    if len(modes) != 1:
-        raise C.ConfigError(f"{source}: [sweep] needs exactly one of grid, settings, random; got {modes or 'none'}")
-    out = {"mode": modes[0]}
+    modes = [k for k in MODE_KEYS if k in raw]
+    if len(modes) > 1:
+        raise C.ConfigError(f"{source}: [sweep] takes at most one of grid, settings, random; got {modes}")
+    out = {"mode": modes[0] if modes else None}
     if "grid" in raw:
         grid = raw["grid"]
         if not isinstance(grid, dict) or not grid:
@@ -42,16 +75,35 @@ def validate_sweep(raw, source: str) -> dict:
             field = C.field_of(dotted, f"{source}: sweep.grid")
             if not isinstance(values, list) or not values:
                 raise C.ConfigError(f"{source}: sweep.grid.{dotted} must be a non-empty list of values")
-            out["grid"][dotted] = [C._coerce(field, v, f"{source}: sweep.grid.{dotted}") for v in values]
+            vals = [C._coerce(field, v, f"{source}: sweep.grid.{dotted}") for v in values]
+            seen = [json.dumps(v) for v in vals]
+            dup = next((v for i, v in enumerate(vals) if seen[i] in seen[:i]), None)
+            if dup is not None:
+                raise C.ConfigError(f"{source}: sweep.grid.{dotted} lists {dup!r} twice; "
+                                    f"allowed: distinct values")
+            out["grid"][dotted] = vals
+        n = math.prod(len(v) for v in out["grid"].values())
+        if n > MAX_SETTINGS:
+            raise C.ConfigError(f"{source}: sweep.grid has {n} settings; allowed: at most {MAX_SETTINGS}")
     elif "settings" in raw:
         sets = raw["settings"]
         if not isinstance(sets, list) or not sets or not all(isinstance(s, dict) for s in sets):
             raise C.ConfigError(f"{source}: sweep.settings must be a non-empty list of tables")
+        if len(sets) > MAX_SETTINGS:
+            raise C.ConfigError(f"{source}: sweep.settings has {len(sets)} entries; "
+                                f"allowed: at most {MAX_SETTINGS}")
         out["settings"] = []
+        seen = {}
         for i, s in enumerate(sets):
-            out["settings"].append({d: C._coerce(C.field_of(d, f"{source}: sweep.settings[{i}]"), v,
-                                                 f"{source}: sweep.settings[{i}].{d}") for d, v in s.items()})
-    else:
+            ov = {d: C._coerce(C.field_of(d, f"{source}: sweep.settings[{i}]"), v,
+                               f"{source}: sweep.settings[{i}].{d}") for d, v in s.items()}
+            text = json.dumps(sorted(ov.items()))
+            if text in seen:
+                raise C.ConfigError(f"{source}: sweep.settings[{i}] repeats sweep.settings[{seen[text]}]; "
+                                    f"allowed: distinct settings")
+            seen[text] = i
+            out["settings"].append(ov)
+    elif "random" in raw:
         rnd = raw["random"]
         if not isinstance(rnd, dict) or not rnd:
             raise C.ConfigError(f"{source}: sweep.random must be a non-empty table of section.key = [low, high]")
@@ -64,13 +116,59 @@ def validate_sweep(raw, source: str) -> dict:
             if lo > hi:
                 raise C.ConfigError(f"{source}: sweep.random.{dotted}: low {lo} exceeds high {hi}")
             out["random"][dotted] = [lo, hi]
-        samples = raw.get("samples", 16)
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-            raise C.ConfigError(f"{source}: sweep.samples must be an integer >= 1, got {samples!r}")
-        seed = raw.get("sample_seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise C.ConfigError(f"{source}: sweep.sample_seed must be an integer >= 0, got {seed!r}")
-        out["samples"], out["sample_seed"] = samples, seed
+        out["samples"] = _int(raw, "samples", source, 1, 16)
+        if out["samples"] > MAX_SETTINGS:
+            raise C.ConfigError(f"{source}: sweep.samples is {out['samples']}; allowed: at most {MAX_SETTINGS}")
+        out["sample_seed"] = _int(raw, "sample_seed", source, 0, 0)
+    for k in ("samples", "sample_seed"):
+        if k in raw and out["mode"] != "random":
+            raise C.ConfigError(f"{source}: sweep.{k} applies to sweep.random only")
+    # Engine options.
+    if "trace" in raw:
+        if not isinstance(raw["trace"], bool):
+            raise C.ConfigError(f"{source}: sweep.trace must be true or false, got {raw['trace']!r}")
+        out["trace"] = raw["trace"]
+    if "chunk_runs" in raw:
+        v = raw["chunk_runs"]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0 or v == 1:
+            raise C.ConfigError(f"{source}: sweep.chunk_runs must be 0 (automatic) or an integer >= 2, got {v!r}")
+        out["chunk_runs"] = v
+    for k in ("memory_gb", "max_hours"):
+        v = _positive(raw, k, source)
+        if v is not None:
+            out[k] = v
+    if "plot_axes" in raw:
+        axes = raw["plot_axes"]
+        swept = swept_keys(out)
+        if (not isinstance(axes, list) or len(axes) != 2 or not all(isinstance(a, str) for a in axes)
+                or axes[0] == axes[1]):
+            raise C.ConfigError(f"{source}: sweep.plot_axes must be two different swept keys, got {axes!r}; "
+                                f"allowed: {', '.join(swept) or 'none (nothing is swept)'}")
+        for a in axes:
+            if a not in swept:
+                raise C.ConfigError(f"{source}: sweep.plot_axes names {a!r}, which is not swept"
+                                    f"{C._suggest(a, swept)}; allowed: {', '.join(swept) or 'none'}")
+        out["plot_axes"] = list(axes)
+    return out
+
+
+def raw_sweep(sweep: dict) -> dict:
+    """The TOML-level table of a validated [sweep] (validate_sweep's inverse)."""
+    return {k: v for k, v in sweep.items() if k != "mode"}
+
+
+def set_sweep_value(cfg: dict, key: str, value, source: str) -> dict:
+    """A copy of ``cfg`` with ``sweep.<key>`` set (``--set sweep.chunk_runs=64``,
+    ``--set 'sweep.grid={"agent.alpha" = [0.1, 0.3]}'``). Setting one of grid,
+    settings or random replaces the sweep's mode."""
+    raw = raw_sweep(cfg.get("sweep") or {"mode": None})
+    if key in MODE_KEYS:
+        for k in MODE_KEYS + ("samples", "sample_seed"):
+            raw.pop(k, None)
+    raw[key] = value
+    out = dict(cfg)
+    out["sweep"] = validate_sweep(config_mod._flatten_sweep(raw), source)
+    config_mod.check_settings(out, source)
     return out
 
 
@@ -78,22 +176,51 @@ def dumps_sweep(sweep: dict) -> str:
     """The [sweep] table as TOML text."""
     v = config_mod._toml_value
     mode = sweep["mode"]
+    lines = ["[sweep]"]
     if mode == "grid":
         body = ", ".join(f'"{k}" = {v(x)}' for k, x in sweep["grid"].items())
-        return f"[sweep]\ngrid = {{ {body} }}\n"
-    if mode == "settings":
+        lines.append(f"grid = {{ {body} }}")
+    elif mode == "settings":
         rows = ",\n  ".join("{ " + ", ".join(f'"{k}" = {v(x)}' for k, x in s.items()) + " }"
                             for s in sweep["settings"])
-        return f"[sweep]\nsettings = [\n  {rows},\n]\n"
-    body = ", ".join(f'"{k}" = {v(x)}' for k, x in sweep["random"].items())
-    return (f"[sweep]\nrandom = {{ {body} }}\nsamples = {sweep['samples']}\n"
-            f"sample_seed = {sweep['sample_seed']}\n")
+        lines.append(f"settings = [\n  {rows},\n]")
+    elif mode == "random":
+        body = ", ".join(f'"{k}" = {v(x)}' for k, x in sweep["random"].items())
+        lines += [f"random = {{ {body} }}", f"samples = {sweep['samples']}",
+                  f"sample_seed = {sweep['sample_seed']}"]
+    for k in ("trace",) + ENGINE_KEYS:
+        if k in sweep:
+            lines.append(f"{k} = {v(sweep[k])}")
+    return "\n".join(lines) + "\n"
+
+
+def count(cfg: dict) -> int:
+    """Number of settings of a config's sweep, without expanding it."""
+    sweep = cfg.get("sweep") or {"mode": None}
+    if sweep["mode"] == "grid":
+        return math.prod(len(v) for v in sweep["grid"].values())
+    if sweep["mode"] == "settings":
+        return len(sweep["settings"])
+    if sweep["mode"] == "random":
+        return sweep["samples"]
+    return 1
+
+
+def swept_keys(sweep: dict | None) -> list[str]:
+    """The ``section.key`` names a (validated) sweep varies, in order."""
+    if not sweep or sweep["mode"] is None:
+        return []
+    if sweep["mode"] == "grid":
+        return list(sweep["grid"])
+    if sweep["mode"] == "random":
+        return list(sweep["random"])
+    return list(dict.fromkeys(k for s in sweep["settings"] for k in s))
 
 
 def expand(cfg: dict) -> list[dict]:
     """The list of override dicts of a config's sweep ([{}] without one)."""
     sweep = cfg.get("sweep")
-    if not sweep:
+    if not sweep or sweep["mode"] is None:
         return [{}]
     if sweep["mode"] == "grid":
         keys = list(sweep["grid"])

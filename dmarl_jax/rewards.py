@@ -5,13 +5,16 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import jax.numpy as jnp
 
 REWARD_KINDS = ("continuous", "discrete", "authors")
 
 # 2**this (about 4.2e34) stays finite in float32 (max ~3.4e38) with room for
 # sums over an episode; magnitudes are clipped here rather than overflowing.
-_LOG2_MAX_MAGNITUDE = 115.0
+# config.check_numerics bounds Q values with it.
+LOG2_MAX_MAGNITUDE = 115.0
+_F32_TINY = float(jnp.finfo(jnp.float32).tiny)
 
 
 class RewardParams(NamedTuple):
@@ -20,7 +23,9 @@ class RewardParams(NamedTuple):
     ``continuous`` uses goal_beta/goal_n at the goal, step_beta/step_n/step_eps
     elsewhere (the paper uses one beta and one n for both: the config sets
     them equal). ``authors`` uses the same fields plus the elbow penalty.
-    ``discrete`` uses goal_value, step_value and fail_value.
+    ``discrete`` uses goal_value, step_value and fail_value. The shaping
+    fields are read only when a run shapes (:func:`shaping`); their defaults
+    let callers that never shape leave them out.
     """
 
     goal_beta: jnp.ndarray
@@ -33,22 +38,32 @@ class RewardParams(NamedTuple):
     goal_value: jnp.ndarray
     step_value: jnp.ndarray
     fail_value: jnp.ndarray
+    shaping_beta: jnp.ndarray = np.float32(1.0)
+    shaping_n: jnp.ndarray = np.float32(1.0)
+    shaping_gamma: jnp.ndarray = np.float32(1.0)
 
 
 def safe_power(d: jnp.ndarray, n: jnp.ndarray, scale: jnp.ndarray) -> jnp.ndarray:
-    r"""``scale * d**n`` for d >= 0, scale > 0, computed in log space.
+    r"""``scale * d**n`` for d >= 0, n >= 0, scale > 0, computed in log space.
 
     .. math:: \mathrm{scale}\, d^n = 2^{\log_2 \mathrm{scale} + n \log_2 d}
 
     The log-magnitude is clipped at 2**115 (about 4.2e34), so a large exponent
-    saturates instead of overflowing float32 to inf, and ``0**0`` is 1.
+    saturates instead of overflowing float32 to inf (config.check_numerics
+    bounds what such rewards can add up to); ``0**0`` is 1 and ``0**n`` is 0.
+    A tiny d underflows to 0 gracefully: d is floored at float32's smallest
+    normal number (below it XLA on CPU flushes to zero and log2 would give
+    -inf, whose product with n = 0 is NaN).
     Base 2 on purpose: XLA's CPU ``exp``/``log`` can round differently in
     vectorised and scalar code paths, which would make a run's numbers depend
     on its batch size; ``exp2``/``log2`` do not (tests/test_train.py).
     """
-    log_d = jnp.log2(jnp.maximum(d, 1e-30))
+    log_d = jnp.log2(jnp.maximum(d, _F32_TINY))
     n_log_d = jnp.where(n == 0, 0.0, n * log_d)
-    return jnp.exp2(jnp.minimum(jnp.log2(scale) + n_log_d, _LOG2_MAX_MAGNITUDE))
+    mag = jnp.exp2(jnp.minimum(jnp.log2(scale) + n_log_d, LOG2_MAX_MAGNITUDE))
+    # The floor would turn scale * 0**n into scale * tiny**n, which a large
+    # scale lifts far above 0.
+    return jnp.where((d == 0) & (n != 0), 0.0, mag)
 
 
 def goal_reward(d, p: RewardParams):
@@ -89,3 +104,31 @@ def reward(kind: str, d, reached, truncated, q_elbow, p: RewardParams):
     if kind == "discrete":
         return jnp.where(reached, p.goal_value, jnp.where(truncated, p.fail_value, p.step_value))
     raise ValueError(f"reward kind must be one of {REWARD_KINDS}, got {kind!r}")
+
+
+def potential(d, p: RewardParams):
+    r"""Progress potential :math:`\Phi(d) = -\beta_\Phi d^{n_\Phi}`."""
+    return -safe_power(d, p.shaping_n, p.shaping_beta)
+
+
+def shaping(d_prev, d, reached, p: RewardParams):
+    r"""Potential-based shaping term (Ng, Harada and Russell, 1999).
+
+    .. math:: F = \gamma_s \Phi(d') - \Phi(d), \quad \Phi(d) = -\beta_\Phi d^{n_\Phi}
+
+    added to the reward of eq. (4)/(5) (or any kind): moving towards the
+    goal earns a positive F, moving away a negative one. A reached goal is
+    terminal and its potential is taken as 0, as the theorem requires of
+    absorbing states; a truncated step keeps :math:`\Phi(d')` (the run
+    bootstraps there). With :math:`\gamma_s` equal to the agent's gamma this
+    is Ng et al.'s shaping, which leaves the optimal policies of the
+    unshaped task unchanged; another :math:`\gamma_s` is a heuristic.
+
+    Args:
+      d_prev: distance to the goal before the step.
+      d: distance after it.
+      reached: the step reached the goal (terminal).
+      p: parameters (shaping_beta, shaping_n, shaping_gamma).
+    """
+    phi_next = jnp.where(reached, 0.0, potential(d, p))
+    return p.shaping_gamma * phi_next - potential(d_prev, p)

@@ -9,7 +9,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from dmarl_jax import agents, random, schedules
+from dmarl_jax import agents, centralized, random, rewards, schedules
 from dmarl_jax.env import EnvParams, EnvSpec, EnvState, ReachEnv, uniforms_from_bits
 
 
@@ -23,6 +23,11 @@ class TrainSpec:
       learner: one of :data:`dmarl_jax.agents.LEARNERS`.
       trace_episodes: episodes whose joint trajectory is recorded.
       return_q: also return the final Q tables.
+      architecture: ``per_joint`` (one agent per joint, the paper) or
+        ``centralized`` (one agent over the product state and the joint
+        action, :mod:`dmarl_jax.centralized`).
+      shaping: add the potential-based progress term
+        :func:`dmarl_jax.rewards.shaping` to every step's reward.
     """
 
     env: EnvSpec
@@ -30,8 +35,13 @@ class TrainSpec:
     learner: str = "sarsa"
     trace_episodes: tuple = ()
     return_q: bool = False
+    architecture: str = "per_joint"
+    shaping: bool = False
 
     def __post_init__(self):
+        if self.architecture not in centralized.ARCHITECTURES:
+            raise ValueError(f"TrainSpec.architecture must be one of {centralized.ARCHITECTURES}, "
+                             f"got {self.architecture!r}")
         if self.learner not in agents.LEARNERS:
             raise ValueError(f"TrainSpec.learner must be one of {agents.LEARNERS}, got {self.learner!r}")
         if int(self.episodes) < 1:
@@ -43,9 +53,30 @@ class TrainSpec:
             raise ValueError(f"TrainSpec.trace_episodes must not repeat, got {self.trace_episodes}")
 
     @property
+    def table_shape(self) -> tuple:
+        """(agents, states per agent, actions per agent) of the Q tables."""
+        return centralized.table_shape(self.architecture, self.env.n_joints, self.env.n_bins,
+                                       self.env.n_actions)
+
+    @property
+    def n_agents(self) -> int:
+        return self.table_shape[0]
+
+    @property
+    def select_words(self) -> int:
+        """Words of an iteration that choose the actions: one per per-joint
+        agent; J + 1 for the centralized agent
+        (:func:`dmarl_jax.centralized.epsilon_greedy`)."""
+        J = self.env.n_joints
+        return J if self.architecture == "per_joint" else J + 1
+
+    @property
     def words_per_step(self) -> int:
-        """uint32 random words one loop iteration draws: one per agent."""
-        return self.env.n_joints
+        """uint32 random words one loop iteration draws: the action words
+        first, then (``lenient`` only) one per agent for its leniency draw,
+        so the other learners' draws are unchanged."""
+        extra = self.n_agents if self.learner == "lenient" else 0
+        return self.select_words + extra
 
 
 class Params(NamedTuple):
@@ -56,7 +87,8 @@ class Params(NamedTuple):
 
 
 class RunState(NamedTuple):
-    """Carry of one run. Shapes: J joints, S states, A actions, K episodes.
+    """Carry of one run. Shapes: N agents (J per-joint, or 1 centralized),
+    S states and A actions per agent, J joints, K episodes.
 
     An iteration of the loop is either a *step* (apply the actions, reward,
     TD update) or, right after an episode ended (``fresh``), the *reset* of
@@ -68,11 +100,13 @@ class RunState(NamedTuple):
     n: jnp.ndarray  # int32 iterations so far (indexes the random draws)
     fresh: jnp.ndarray  # bool: this iteration resets for episode ``ep``
     env: EnvState
-    obs: jnp.ndarray  # [J] int32
-    act: jnp.ndarray  # [J] int32 action to take next
+    obs: jnp.ndarray  # [N] int32
+    act: jnp.ndarray  # [N] int32 action to take next
     ep: jnp.ndarray  # int32 current episode
     ret: jnp.ndarray  # float32 return of the current episode so far
-    q: jnp.ndarray  # [J, S, A] float32
+    q: jnp.ndarray  # [N, S, A] float32
+    temp: jnp.ndarray  # lenient: [N, S, A] float32 temperatures; others [0]
+    d_prev: jnp.ndarray  # shaping: [1] float32 distance before the step; otherwise [0]
     goals: jnp.ndarray  # [K, 3] float32 goal of every episode
     epsilon: jnp.ndarray  # [K] float32 epsilon of every episode
     alpha: jnp.ndarray  # [K] float32 learning rate of every episode
@@ -91,7 +125,7 @@ class TrainResult(NamedTuple):
     steps: [K] steps of each episode; success: [K] goal reached;
     returns: [K] sum of rewards; final_distance, start_distance: [K] distance
     to the goal at the end and at the start of each episode; total_steps:
-    steps over all episodes; q_tables: [J, S, A] final tables (empty unless
+    steps over all episodes; q_tables: [N, S, A] final tables (empty unless
     ``return_q``); trace_q: [T, max_steps + 1, J] joint path of each traced
     episode (NaN after its end); trace_goal: [T, 3].
     """
@@ -130,7 +164,7 @@ def episode_goals(spec: TrainSpec, key, params: Params) -> jnp.ndarray:
 
 
 def _select(q, obs, epsilon, words):
-    """[J] epsilon-greedy actions, one agent per row of q [J, S, A]."""
+    """[N] epsilon-greedy actions, one agent per row of q [N, S, A]."""
     rows = q[jnp.arange(q.shape[0]), obs]  # [J, A]
     return jax.vmap(agents.epsilon_greedy, in_axes=(0, None, 0))(rows, epsilon, words)
 
@@ -140,10 +174,13 @@ def make_step(spec: TrainSpec):
     run (vmappable)."""
     env = ReachEnv(spec.env)
     J, K = spec.env.n_joints, spec.episodes
-    S = spec.env.n_states
+    n_agents, S, _ = spec.table_shape
+    A_joint = spec.env.n_actions
+    central = spec.architecture == "centralized"
+    W = spec.select_words
     trace_eps = jnp.asarray(spec.trace_episodes, jnp.int32).reshape(-1)
     n_trace = len(spec.trace_episodes)
-    joints = jnp.arange(J)
+    agent_ids = jnp.arange(n_agents)
 
     def trace_slot(ep):
         hit = trace_eps == ep
@@ -153,13 +190,14 @@ def make_step(spec: TrainSpec):
         ep_p = params.env
         active = st.ep < K
         fresh = st.fresh
-        words = draw_words(st.key, st.n, J)
+        words = draw_words(st.key, st.n, spec.words_per_step)
         ep_c = jnp.minimum(st.ep, K - 1)
         eps, alpha, goal_new = st.epsilon[ep_c], st.alpha[ep_c], st.goals[ep_c]
 
         # A step moves the joints; a reset puts them at the start pose.
         q_start = ep_p.robot.home if spec.env.start == "home" else st.env.q
-        q_new = jnp.where(fresh, q_start, env.move(st.env.q, st.act, ep_p))
+        joint_act = centralized.decode_action(st.act, J, A_joint) if central else st.act
+        q_new = jnp.where(fresh, q_start, env.move(st.env.q, joint_act, ep_p))
         goal = jnp.where(fresh, goal_new, st.env.goal)
         t = jnp.where(fresh, 0, st.env.t + 1)
         pos = env.position(EnvState(q_new, goal, t), ep_p)
@@ -168,22 +206,37 @@ def make_step(spec: TrainSpec):
         is_step = active & ~fresh
         term = reached & is_step
         trunc = truncated & is_step
+        if spec.shaping:
+            # A reset iteration's reward is never used, so it needs no mask.
+            r = r + rewards.shaping(st.d_prev[0], dist, reached, ep_p.reward)
         env_new = EnvState(q=q_new, goal=goal, t=t)
         obs_new = env.observe(env_new, ep_p, pos)
-        act_new = _select(st.q, obs_new, eps, words)
+        if central:
+            obs_new = centralized.encode_state(obs_new, spec.env.n_bins)
+            act_new = centralized.epsilon_greedy(st.q[0, obs_new[0]], eps, words[:W], J, A_joint)[None]
+        else:
+            act_new = _select(st.q, obs_new, eps, words[:W])
 
         # TD update of every agent with the shared reward; no bootstrap at
         # termination, bootstrap at truncation; none in a reset iteration.
-        q_sa = st.q[joints, st.obs, st.act]
+        q_sa = st.q[agent_ids, st.obs, st.act]
         discount = jnp.where(term, 0.0, params.agent.gamma)
-        if spec.learner == "q_learning":
-            boot = jnp.max(st.q[joints, obs_new, :], axis=-1)
+        if spec.learner in agents.MAX_TARGET_LEARNERS:
+            boot = jnp.max(st.q[agent_ids, obs_new, :], axis=-1)
         else:
-            boot = st.q[joints, obs_new, act_new]
+            boot = st.q[agent_ids, obs_new, act_new]
         delta = r + discount * boot - q_sa
-        inc = agents.learning_step(spec.learner, delta, alpha, params.agent.alpha_neg)
         s_idx = jnp.where(is_step, st.obs, S)  # out of bounds: dropped
-        q = st.q.at[joints, s_idx, st.act].add(inc, mode="drop")
+        temp = st.temp
+        if spec.learner == "lenient":
+            u = uniforms_from_bits(words[W:])
+            inc = agents.lenient_step(delta, alpha, st.temp[agent_ids, st.obs, st.act],
+                                      params.agent.lenient_k, u)
+            # Every update of (s, a) cools it, forgiven or not.
+            temp = st.temp.at[agent_ids, s_idx, st.act].multiply(params.agent.lenient_decay, mode="drop")
+        else:
+            inc = agents.learning_step(spec.learner, delta, alpha, params.agent.alpha_neg)
+        q = st.q.at[agent_ids, s_idx, st.act].add(inc, mode="drop")
 
         ended = term | trunc
         ret = st.ret + jnp.where(is_step, r, 0.0)
@@ -210,7 +263,10 @@ def make_step(spec: TrainSpec):
             act=keep(act_new, st.act),
             ep=st.ep + ended.astype(jnp.int32),
             ret=keep(jnp.where(ended, 0.0, ret), st.ret),
-            q=q, steps=steps, success=success, returns=returns,
+            # temp, like q, is only written where is_step (dropped otherwise).
+            q=q, temp=temp,
+            d_prev=keep(jnp.reshape(dist, (1,)), st.d_prev) if spec.shaping else st.d_prev,
+            steps=steps, success=success, returns=returns,
             final_distance=final_distance, start_distance=start_distance,
             trace_q=trace_q, trace_goal=trace_goal,
         )
@@ -229,15 +285,21 @@ def episode_tables(spec: TrainSpec, key, params: Params):
 
 def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
     """A run before its first iteration (which resets for episode 0)."""
-    J, K, S, A = spec.env.n_joints, spec.episodes, spec.env.n_states, spec.env.n_actions
+    J, K = spec.env.n_joints, spec.episodes
+    N, S, A = spec.table_shape
     n_trace = len(spec.trace_episodes)
     goals, epsilon, alpha = tables
     return RunState(
         key=key, n=jnp.zeros((), jnp.int32), fresh=jnp.ones((), bool),
         env=EnvState(q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32)),
-        obs=jnp.zeros((J,), jnp.int32), act=jnp.zeros((J,), jnp.int32),
+        obs=jnp.zeros((N,), jnp.int32), act=jnp.zeros((N,), jnp.int32),
         ep=jnp.zeros((), jnp.int32), ret=jnp.zeros((), jnp.float32),
-        q=jnp.full((J, S, A), params.agent.q_init, jnp.float32),
+        q=jnp.full((N, S, A), params.agent.q_init, jnp.float32),
+        # Only the learners that use them carry these (the default carry
+        # stays as small as before).
+        temp=(jnp.full((N, S, A), params.agent.lenient_t0, jnp.float32) if spec.learner == "lenient"
+              else jnp.zeros((0,), jnp.float32)),
+        d_prev=jnp.zeros((1 if spec.shaping else 0,), jnp.float32),
         goals=goals, epsilon=epsilon, alpha=alpha,
         steps=jnp.zeros((K,), jnp.int32), success=jnp.zeros((K,), bool),
         returns=jnp.zeros((K,), jnp.float32),

@@ -1,0 +1,152 @@
+"""A sweep killed at any moment: its folder is never presented as complete
+when it is not, and --resume then gives the results of an uninterrupted
+run, bit for bit."""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dmarl_jax import config as C, grid, results, runner, sweep
+from dmarl_jax.sweep import builtin_config_path
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = str(builtin_config_path("smoke.toml"))
+# 16 chunks of 4 runs, each a few tens of milliseconds: kills can land
+# between and during chunk writes.
+SETS = ["experiment.restarts=16", "experiment.episodes=12", "env.max_steps=150"]
+
+
+def expected():
+    """The uninterrupted run, in memory: arrays and summary.csv text."""
+    cfg = C.load(SMOKE)
+    for item in SETS:
+        k, v = item.split("=")
+        cfg = C.set_value(cfg, k, C.parse_value(v))
+    res = runner.run_experiment(cfg, chunk_runs=8)
+    arrays = {f"smoke.{k}": v for k, v in res.arrays.items()}
+    return arrays, results.csv_text(sweep.summary_rows(res))
+
+
+def check_folder(folder: Path, want_arrays, want_csv):
+    """What a reader may see after a kill: a complete folder equal to the
+    uninterrupted run, or one that every reader refuses."""
+    if results.is_complete(folder):
+        loaded = results.load(folder)
+        assert sorted(loaded["arrays"]) == sorted(want_arrays)
+        for k, v in want_arrays.items():
+            np.testing.assert_array_equal(loaded["arrays"][k], v, err_msg=k)
+        assert (folder / "summary.csv").read_text() == want_csv
+        return True
+    with pytest.raises(results.IncompleteResultsError):
+        results.load(folder)
+    # Every chunk on disk is whole (atomic writes): it loads, or it is not there.
+    for p in (folder / "chunks").glob("*.npz") if (folder / "chunks").is_dir() else ():
+        with np.load(p) as z:
+            assert "steps" in z.files
+    return False
+
+
+def launch(folder: Path):
+    resume = (folder / "manifest.json").exists()
+    cmd = [sys.executable, "-m", "dmarl_jax.sweep", "--quiet"]
+    if resume:
+        cmd += ["--resume", str(folder)]
+    else:
+        cmd += ["--config", SMOKE, *[a for s in SETS for a in ("--set", s)], "--chunk-runs", "4",
+                "--out", str(folder)]
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def n_chunks(folder: Path) -> int:
+    d = folder / "chunks"
+    return len(list(d.glob("*.npz"))) if d.is_dir() else 0
+
+
+def wait_for_chunks(proc, folder: Path, n: int, timeout: float = 120.0):
+    end = time.monotonic() + timeout
+    while n_chunks(folder) < n and proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.005)
+
+
+def test_sigkill_at_random_moments_then_resume(tmp_path):
+    want_arrays, want_csv = expected()
+    folder = tmp_path / "sweep"
+    seed = int.from_bytes(os.urandom(4), "little")
+    rng = random.Random(seed)
+    kills = []
+    # Three kills: one at a random moment of start-up (often before the
+    # manifest exists), two at random moments while chunks are being saved.
+    for k in range(3):
+        proc = launch(folder)
+        if k == 0:
+            time.sleep(rng.uniform(0.3, 3.0))
+        else:
+            wait_for_chunks(proc, folder, n_chunks(folder) + rng.randint(1, 3))
+            time.sleep(rng.uniform(0.0, 0.15))
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=60)
+        kills.append((n_chunks(folder), results.is_complete(folder)))
+        check_folder(folder, want_arrays, want_csv)
+    proc = launch(folder)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, f"kills (chunks on disk, complete) {kills}, seed {seed}: {err}"
+    assert check_folder(folder, want_arrays, want_csv), f"kills {kills}, seed {seed}"
+    meta = results.load(folder)["meta"]
+    assert meta["complete"] is True and meta["sessions"][-1]["state"] == "finished"
+    assert not list(folder.rglob("*.tmp"))
+    print("kills (chunks on disk, complete):", kills, "seed", seed)
+
+
+def test_a_crash_while_writing_the_final_files_leaves_the_folder_incomplete(tmp_path, monkeypatch, capsys):
+    folder = tmp_path / "crash"
+    real = results.atomic_save_npz
+
+    def crash_on_results(path, arrays, compress=False):
+        if Path(path).name == "results.npz":
+            real(path, arrays, compress)  # written, but meta.json not yet
+            raise KeyboardInterrupt
+        return real(path, arrays, compress)
+
+    monkeypatch.setattr(results, "atomic_save_npz", crash_on_results)
+    argv = ["--config", SMOKE, "--chunk-runs", "4", "--out", str(folder), "--quiet"]
+    assert sweep.main(argv) == 130
+    assert (folder / "results.npz").exists() and (folder / "summary.csv").exists()
+    assert not results.is_complete(folder)
+    with pytest.raises(results.IncompleteResultsError):
+        results.load(folder)
+    monkeypatch.setattr(results, "atomic_save_npz", real)
+    assert sweep.main(["--resume", str(folder), "--quiet"]) == 0
+    loaded = results.load(folder)
+    ref = runner.run_experiment(C.load(SMOKE), chunk_runs=4)
+    for k, v in ref.arrays.items():
+        np.testing.assert_array_equal(loaded["arrays"][f"smoke.{k}"], v)
+    capsys.readouterr()
+
+
+def test_a_second_sweep_cannot_write_a_locked_folder(tmp_path):
+    folder = tmp_path / "locked"
+    with results.FolderLock(folder):
+        with pytest.raises(RuntimeError, match="another sweep"):
+            results.FolderLock(folder).acquire()
+    with results.FolderLock(folder):  # released: free again
+        pass
+
+
+def test_a_chunk_of_another_plan_is_computed_again(tmp_path):
+    store = results.FolderStore(tmp_path)
+    store.save("e-0-0", "plan-a", {"steps": np.zeros((4, 3), np.int32)})
+    assert store.load("e-0-0", "plan-a", 4) is not None
+    assert store.load("e-0-0", "plan-b", 4) is None  # another plan
+    assert store.load("e-0-0", "plan-a", 5) is None  # another chunk size
+    store.path("e-0-1").write_bytes(b"PK\x03\x04 not a whole file")
+    assert store.load("e-0-1", "plan-a", 4) is None
+    assert grid.count(C.load(SMOKE)) == 4
