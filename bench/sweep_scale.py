@@ -108,8 +108,10 @@ def measure(cfg_path: Path, devices: int | None, chunk_runs: int | None, folder:
     chunk = manifest["experiments"][0]["groups"][0]["chunk_runs"]
     with np.load(folder / "results.npz") as z:
         total = z["scale.total_steps"].reshape(-1)  # setting-major, as the chunks
-    # The lockstep loop of a chunk runs as long as its longest run: the
-    # fraction of run-slots doing work (each device loops over its share).
+    # Had every run its own lane, a chunk's loop would run as long as its
+    # longest run: the fraction of run-slots that would do work. The runner
+    # refills lanes on a CPU (runner.LANES_PER_DEVICE), which recovers most
+    # of the rest; this shows what the refill is up against.
     n_dev = len(meta["environment"]["devices_used"])
     B = -(-chunk // n_dev) * n_dev
     slots = 0
@@ -155,8 +157,8 @@ def main(argv=None):
                 scale = full / (r["runs"] * args.episodes)
                 extra = (f"; full grid ~{r['wall_s'] - r['run_s'] + r['run_s'] * scale:.0f} s "
                          f"(run time x {scale:.3g})" if scale > 1.001 else "")
-                print(f"devices {r['devices']}, chunk_runs {r['chunk']} ({r['chunks']} chunks, {r['used']:.0%} of "
-                      f"loop slots busy): "
+                print(f"devices {r['devices']}, chunk_runs {r['chunk']} ({r['chunks']} chunks; one lane per run "
+                      f"would keep {r['used']:.0%} of slots busy): "
                       f"wall {r['wall_s']:.1f} s (CPU {r['cpu_s']:.1f} s), compile {r['compile_s']:.1f} s, run {r['run_s']:.1f} s, "
                       f"{r['runs'] / r['run_s']:.0f} runs/s, {r['run_steps'] / r['run_s']:.3g} run-steps/s"
                       f"{extra}", flush=True)

@@ -89,21 +89,24 @@ def time_python_loop(cfg, runs):
 
 def devices_subprocess(robot: str, B: int, n_devices: int, lanes) -> dict:
     """Library throughput with ``n_devices`` virtual CPU devices, the batch
-    sharded over them (a fresh process: the device count is fixed at start)."""
+    sharded over them with ``shard_map`` as in the sweep runner (a fresh
+    process: the device count is fixed at start)."""
     code = f"""
 import json, time, jax, jax.numpy as jnp, numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 import sys; sys.path.insert(0, {str(ROOT)!r})
 from bench.throughput import load, batch_inputs
-from dmarl_jax import config as C, train
+from dmarl_jax import config as C, sharding, train
 cfg = load({robot!r}); spec = C.train_spec(cfg)
 keys, pb = batch_inputs(cfg, {B})
-mesh = Mesh(np.array(jax.devices()), ("b",))
-sh = NamedSharding(mesh, P("b"))
-keys, pb = jax.device_put((keys, pb), sh)
-fn = jax.jit(train.make_train_batch(spec, lanes={lanes!r}))
-t0 = time.perf_counter(); exe = fn.lower(keys, pb).compile(); t1 = time.perf_counter()
-out = jax.block_until_ready(exe(keys, pb)); t2 = time.perf_counter()
+kd = jax.random.key_data(keys)
+mesh = sharding.batch_mesh()
+kd, pb = sharding.put_batch((np.asarray(kd), jax.tree.map(np.asarray, pb)), mesh)
+batch = train.make_train_batch(spec, lanes={lanes!r})
+# shard_map, as the sweep runner: each device loops over its own runs (a
+# jit-partitioned while_loop would agree on its condition every iteration).
+fn = jax.jit(sharding.shard_batch_fn(lambda k, p: batch(jax.random.wrap_key_data(k), p), mesh))
+t0 = time.perf_counter(); exe = fn.lower(kd, pb).compile(); t1 = time.perf_counter()
+out = jax.block_until_ready(exe(kd, pb)); t2 = time.perf_counter()
 print(json.dumps(dict(devices=len(jax.devices()), compile_s=t1 - t0, run_s=t2 - t1,
                       steps=int(np.asarray(out.total_steps).sum()))))
 """
@@ -130,7 +133,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="B = 30 and 1,000, planar only: under 3 minutes")
     ap.add_argument("--robots", nargs="+", choices=list(CONFIGS), default=None)
     ap.add_argument("--batch", nargs="+", type=int, default=None)
-    ap.add_argument("--lanes", type=int, default=256, help="lanes for batches larger than this")
+    ap.add_argument("--lanes", type=int, default=64, help="lanes for batches larger than this")
     ap.add_argument("--loop-runs", type=int, default=3)
     args = ap.parse_args(argv)
     robots = args.robots or (["planar"] if args.quick else ["planar", "scara"])
@@ -138,7 +141,7 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     print(f"machine: {os.cpu_count()} CPU cores; jax {jax.__version__}; devices {jax.devices()}")
     print("run-steps/s = environment steps of all runs / run seconds (compile excluded)\n")
-    headline = {}
+    headline, numpy_rate = {}, {}
     for robot in robots:
         cfg = load(robot)
         J = C.train_spec(cfg).env.n_joints
@@ -163,6 +166,8 @@ def main(argv=None) -> int:
                   f"{np_s:>8.2f} {np_rate:>12,.0f} {rate / np_rate:>8.1f} {rate / loop_rate:>8.0f} "
                   f"{'-' if same is None else f'{same:.0%}'}")
             headline[(robot, B)] = (rate, rate / np_rate, rate / loop_rate)
+            if B == 1000:
+                numpy_rate[robot] = np_rate
         # Lanes at the largest batch: where the loop's work per lane saturates.
         B = max(batches)
         if B >= 1000:
@@ -175,14 +180,18 @@ def main(argv=None) -> int:
             print()
     # 1 vs 2 virtual CPU devices (batch sharded), planar, B = 1,000.
     robot = robots[0]
-    print(f"\n[{robot}] virtual CPU devices at B = 1000 (subprocesses, batch sharded):")
+    np_rate_1000 = numpy_rate.get(robot)
+    print(f"\n[{robot}] virtual CPU devices at B = 1000 (subprocesses, batch sharded, "
+          f"{args.lanes} lanes per device):")
     for n in (1, 2):
         r = devices_subprocess(robot, 1000, n, args.lanes)
         if "error" in r:
             print(f"  {n} device(s): failed: {r['error']}")
-        else:
-            print(f"  {n} device(s): compile {r['compile_s']:.2f} s, run {r['run_s']:.2f} s, "
-                  f"{r['steps'] / r['run_s']:,.0f} run-steps/s")
+            continue
+        rate = r["steps"] / r["run_s"]
+        vs = f", {rate / np_rate_1000:.1f} x numpy_batch (one core)" if np_rate_1000 else ""
+        print(f"  {n} device(s): compile {r['compile_s']:.2f} s, run {r['run_s']:.2f} s, "
+              f"{rate:,.0f} run-steps/s{vs}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak memory (this process): {peak:.0f} MiB; wall {time.perf_counter() - t_start:.0f} s")
     key = (robots[0], 1000) if (robots[0], 1000) in headline else next(iter(headline))

@@ -15,6 +15,8 @@ from a results folder of the main job.
 
 from __future__ import annotations
 
+import io
+
 import argparse
 import math
 import sys
@@ -656,7 +658,12 @@ def _traced_episodes(steps_row, lengths, given=None) -> np.ndarray | None:
 
 
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")  # the equal-aspect traces leave margins otherwise
+    # Rendered in memory, then written atomically: a reader of a results
+    # folder never sees half a PNG. bbox "tight": the equal-aspect traces
+    # leave margins otherwise.
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    results.atomic_write_bytes(path, buf.getvalue())
     return path
 
 

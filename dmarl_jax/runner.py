@@ -40,7 +40,13 @@ TRACE_LAST = 4
 #: batches stop paying off (bench/sweep_scale.py): the lockstep loop runs
 #: as long as its slowest run, so a chunk's cost grows with its size while
 #: the vectorisation gain has flattened out. Accelerators want wide batches.
-CHUNK_RUNS_PER_DEVICE = {"cpu": 64, "default": 4096}
+CHUNK_RUNS_PER_DEVICE = {"cpu": 1024, "default": 4096}
+# Vector lanes per device (train.make_train_batch(lanes=...)): on a CPU a
+# chunk's runs share 64 lanes, a lane that finishes its run starts the next
+# one, so fast runs do not leave lanes idle while the slowest finishes (one
+# lane per run idled ~40% of the loop's slots; bench/throughput.py).
+# Accelerators keep one lane per run.
+LANES_PER_DEVICE = {"cpu": 64, "default": None}
 #: Run-steps per second per device assumed when bounding a sweep's time
 #: before it starts: a conservative figure for one CPU core on the planar
 #: arm (bench/sweep_scale.py measures the real one).
@@ -438,7 +444,8 @@ class MemoryStore:
 def _program(spec: TrainSpec, mesh):
     """The jitted chunk program: raw key data and params [B, ...] ->
     TrainResult [B, ...], sharded over ``mesh`` on the batch axis."""
-    batch = make_train_batch(spec)
+    platform = mesh.devices.flat[0].platform
+    batch = make_train_batch(spec, lanes=LANES_PER_DEVICE.get(platform, LANES_PER_DEVICE["default"]))
 
     def program(key_data, params):
         return batch(jax.random.wrap_key_data(key_data), params)

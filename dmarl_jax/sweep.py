@@ -278,6 +278,13 @@ def write_plots(out: Path, res: ExperimentResult, rows: list[dict]) -> list[str]
                                  title=f"{name} ({res.cfg['robot']['name']}): learning curves")
     results.atomic_write_bytes(out / "plots" / f"{name}-curves.png", png)
     written.append(f"plots/{name}-curves.png")
+    if len(res.overrides) == 1:
+        # The paper's Figs. 7 to 10: learning curve, arm trace of the last
+        # four goals, and the histogram of episodes to convergence.
+        from dmarl_jax import plots as paper_plots  # noqa: PLC0415
+
+        for path in paper_plots.write_paper_figures(out / "plots", [res]):
+            written.append(f"plots/{Path(path).name}")
     return written
 
 

@@ -45,7 +45,8 @@ def test_a_grid_compiles_once_per_static_shape(monkeypatch):
     cfg = C.set_value(smoke(), "env.max_steps", 37)
     original = runner.make_train_batch
     chex.clear_trace_counter()
-    monkeypatch.setattr(runner, "make_train_batch", lambda spec: chex.assert_max_traces(original(spec), n=1))
+    monkeypatch.setattr(runner, "make_train_batch",
+                        lambda spec, **kw: chex.assert_max_traces(original(spec, **kw), n=1))
     before = runner.COMPILE_COUNT
     small = runner.run_experiment(cfg, chunk_runs=4)  # 4 settings x 4 restarts: 4 chunks
     assert runner.COMPILE_COUNT == before + 1
