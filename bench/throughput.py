@@ -71,17 +71,11 @@ def time_library(cfg, B, lanes=None):
     return t1 - t0, t2 - t1, int(np.asarray(out.total_steps).sum()), out
 
 
-def time_numpy_batch(cfg, B):
-    kd = np.asarray(jax.random.key_data(jax.random.split(jax.random.key(0), B)), np.uint32)
-    peer = numpy_batch.BatchPeer(cfg)
-    t0 = time.perf_counter()
-    out = peer.run(kd)
-    return time.perf_counter() - t0, int(out.total_steps.sum()), out
-
-
-def time_python_loop(cfg, runs):
+def time_peer(peer_class, cfg, runs):
+    """(seconds, run-steps, result) of a peer on the library's first ``runs``
+    run keys (the same keys time_library uses)."""
     kd = np.asarray(jax.random.key_data(jax.random.split(jax.random.key(0), runs)), np.uint32)
-    peer = python_loop.LoopPeer(cfg)
+    peer = peer_class(cfg)
     t0 = time.perf_counter()
     out = peer.run(kd)
     return time.perf_counter() - t0, int(out.total_steps.sum()), out
@@ -145,7 +139,7 @@ def main(argv=None) -> int:
     for robot in robots:
         cfg = load(robot)
         J = C.train_spec(cfg).env.n_joints
-        loop_s, loop_steps, _ = time_python_loop(cfg, args.loop_runs)
+        loop_s, loop_steps, _ = time_peer(python_loop.LoopPeer, cfg, args.loop_runs)
         loop_rate = loop_steps / loop_s
         print(f"[{robot}] peer (b) python_loop: {loop_rate:,.0f} run-steps/s "
               f"({args.loop_runs} runs, {loop_s:.1f} s)")
@@ -157,7 +151,7 @@ def main(argv=None) -> int:
             comp, run, steps, lib = time_library(cfg, B, lanes)
             rate = steps / run
             if B <= 10000:
-                np_s, np_steps, peer = time_numpy_batch(cfg, B)
+                np_s, np_steps, peer = time_peer(numpy_batch.BatchPeer, cfg, B)
                 np_rate = np_steps / np_s
                 same = same_results(lib, peer)
             else:
