@@ -140,10 +140,15 @@ def epsilon_greedy(q: jnp.ndarray, epsilon, word: jnp.ndarray) -> jnp.ndarray:
         greedy = _kth_tied_max_unrolled(q, lo)
     else:
         ties = q == jnp.max(q)
-        k = (lo * jnp.sum(ties.astype(jnp.int32))) >> 16
-        rank = jnp.cumsum(ties.astype(jnp.int32)) - 1
-        greedy = jnp.argmax(ties & (rank == k)).astype(jnp.int32)
+        greedy = kth_true(ties, (lo * jnp.sum(ties.astype(jnp.int32))) >> 16)
     return jnp.where(explore, random_action, greedy).astype(jnp.int32)
+
+
+def kth_true(mask: jnp.ndarray, k) -> jnp.ndarray:
+    """int32 index of the k-th (0-based) True entry of a 1-D mask (0 if
+    there is none): the tie-break among maximal Q values."""
+    rank = jnp.cumsum(mask.astype(jnp.int32)) - 1
+    return jnp.argmax(mask & (rank == k)).astype(jnp.int32)
 
 
 def _kth_tied_max_unrolled(q, lo):

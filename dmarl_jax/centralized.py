@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from dmarl_jax import observations
+from dmarl_jax import agents, observations
 
 ARCHITECTURES = ("per_joint", "centralized")
 
@@ -117,6 +117,5 @@ def epsilon_greedy(q: jnp.ndarray, epsilon, words: jnp.ndarray, n_joints: int,
     n_ties = jnp.sum(ties.astype(jnp.int32))
     u = (words[n_joints] >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
     k = jnp.minimum((u * n_ties.astype(jnp.float32)).astype(jnp.int32), n_ties - 1)
-    rank = jnp.cumsum(ties.astype(jnp.int32)) - 1
-    greedy = jnp.argmax(ties & (rank == k)).astype(jnp.int32)
+    greedy = agents.kth_true(ties, k)
     return jnp.where(explore, random_action, greedy).astype(jnp.int32)

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax import agents, config as C, runner
-from dmarl_jax.env import EnvParams, EnvSpec, EnvState, ReachEnv
+from dmarl_jax.env import EnvParams, EnvSpec, EnvState, ReachEnv, distance
 
 TIE_BREAKS = ("first", "random")
 FORMAT = "dmarl_jax.controller/1"
@@ -93,7 +93,7 @@ def make_reach(spec: EnvSpec, tie_break: str = "first", record: bool = False):
     def reach(q_tables, params: EnvParams, goal, q0, key) -> Reach:
         state = EnvState(q=q0, goal=goal, t=jnp.zeros((), jnp.int32))
         pos = env.position(state, params)
-        dist = jnp.sqrt(jnp.sum(jnp.square(goal - pos)))
+        dist = distance(goal, pos)
         path = jnp.full((L + 1 if record else 0, J), jnp.nan, jnp.float32)
         if record:
             path = path.at[0].set(q0)

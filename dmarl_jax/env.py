@@ -109,6 +109,11 @@ class EnvState(NamedTuple):
     t: jnp.ndarray
 
 
+def distance(goal: jnp.ndarray, pos: jnp.ndarray) -> jnp.ndarray:
+    """Euclidean distance d of the end effector [3] to the goal [3]."""
+    return jnp.sqrt(jnp.sum(jnp.square(goal - pos)))
+
+
 def uniforms_from_bits(bits: jnp.ndarray) -> jnp.ndarray:
     """Uniform float32 in [0, 1) from uint32 words (24 random bits each)."""
     return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
@@ -191,7 +196,7 @@ class ReachEnv:
         """
         q = self.move(state.q, actions, params)
         pos = position_single(params.robot, q)
-        dist = jnp.sqrt(jnp.sum(jnp.square(state.goal - pos)))
+        dist = distance(state.goal, pos)
         t = state.t + 1
         reached, truncated, r = self.outcome(q, t, dist, params)
         return EnvState(q=q, goal=state.goal, t=t), pos, r, reached, truncated, dist

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax import agents, centralized, random, rewards, schedules
-from dmarl_jax.env import EnvParams, EnvSpec, EnvState, ReachEnv, uniforms_from_bits
+from dmarl_jax.env import EnvParams, EnvSpec, EnvState, ReachEnv, distance, uniforms_from_bits
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,7 +201,7 @@ def make_step(spec: TrainSpec):
         goal = jnp.where(fresh, goal_new, st.env.goal)
         t = jnp.where(fresh, 0, st.env.t + 1)
         pos = env.position(EnvState(q_new, goal, t), ep_p)
-        dist = jnp.sqrt(jnp.sum(jnp.square(goal - pos)))
+        dist = distance(goal, pos)
         reached, truncated, r = env.outcome(q_new, t, dist, ep_p)
         is_step = active & ~fresh
         term = reached & is_step
