@@ -164,9 +164,29 @@ def episode_goals(spec: TrainSpec, key, params: Params) -> jnp.ndarray:
 
 
 def _select(q, obs, epsilon, words):
-    """[N] epsilon-greedy actions, one agent per row of q [N, S, A]."""
-    rows = q[jnp.arange(q.shape[0]), obs]  # [J, A]
-    return jax.vmap(agents.epsilon_greedy, in_axes=(0, None, 0))(rows, epsilon, words)
+    """([N] epsilon-greedy actions, [N, A] the rows they were chosen from),
+    one agent per row of q [N, S, A]."""
+    rows = q[jnp.arange(q.shape[0]), obs]  # [N, A]
+    return jax.vmap(agents.epsilon_greedy, in_axes=(0, None, 0))(rows, epsilon, words), rows
+
+
+def _row_max(rows):
+    """[N] max over each row [N, A], as a chain of maxima over the actions
+    (XLA's CPU reductions over a short minor axis are slow)."""
+    out = rows[:, 0]
+    for a in range(1, rows.shape[-1]):
+        out = jnp.maximum(out, rows[:, a])
+    return out
+
+
+def _entry(rows, act):
+    """[N] rows[i, act[i]] as a select chain over the (few) actions: the
+    value is read from the row already gathered for the selection, not
+    gathered again with indices that depend on the selection."""
+    out = rows[:, 0]
+    for a in range(1, rows.shape[-1]):
+        out = jnp.where(act == a, rows[:, a], out)
+    return out
 
 
 def make_step(spec: TrainSpec):
@@ -215,16 +235,20 @@ def make_step(spec: TrainSpec):
             obs_new = centralized.encode_state(obs_new, spec.env.n_bins)
             act_new = centralized.epsilon_greedy(st.q[0, obs_new[0]], eps, words[:W], J, A_joint)[None]
         else:
-            act_new = _select(st.q, obs_new, eps, words[:W])
+            act_new, rows = _select(st.q, obs_new, eps, words[:W])
 
         # TD update of every agent with the shared reward; no bootstrap at
         # termination, bootstrap at truncation; none in a reset iteration.
         q_sa = st.q[agent_ids, st.obs, st.act]
         discount = jnp.where(term, 0.0, params.agent.gamma)
-        if spec.learner in agents.MAX_TARGET_LEARNERS:
-            boot = jnp.max(st.q[agent_ids, obs_new, :], axis=-1)
+        if central or A_joint > agents._UNROLL_MAX_ACTIONS:
+            boot = (jnp.max(st.q[agent_ids, obs_new, :], axis=-1)
+                    if spec.learner in agents.MAX_TARGET_LEARNERS
+                    else st.q[agent_ids, obs_new, act_new])
+        elif spec.learner in agents.MAX_TARGET_LEARNERS:
+            boot = _row_max(rows)
         else:
-            boot = st.q[agent_ids, obs_new, act_new]
+            boot = _entry(rows, act_new)
         delta = r + discount * boot - q_sa
         s_idx = jnp.where(is_step, st.obs, S)  # out of bounds: dropped
         temp = st.temp
@@ -340,6 +364,34 @@ def _get_lane(st: RunState, lane) -> RunState:
                                        getattr(st, f)) for f in RunState._fields})
 
 
+def make_lane_step(spec: TrainSpec):
+    """Returns ``step(state, params) -> state``: one iteration of every lane
+    of the batched loop (:func:`make_step` vmapped over the lanes).
+
+    Layout: the :data:`_LANES_LAST` fields of ``state`` and every field of
+    ``params`` have the lane axis last (:func:`lanes_layout` and
+    :func:`params_layout` convert from the batch-first layout of
+    ``jax.vmap(make_init(spec))``); the other fields have it first.
+    """
+    state_axes = RunState(**{f: -1 for f in _LANES_LAST}, **{
+        f: 0 for f in RunState._fields if f not in _LANES_LAST})
+    return jax.vmap(make_step(spec), in_axes=(state_axes, -1), out_axes=state_axes)
+
+
+def _to_last(x):
+    return jnp.moveaxis(x, 0, -1)
+
+
+def lanes_layout(st: RunState) -> RunState:
+    """A batch-first RunState in the layout of :func:`make_lane_step`."""
+    return st._replace(**{f: jax.tree.map(_to_last, getattr(st, f)) for f in _LANES_LAST})
+
+
+def params_layout(params: Params) -> Params:
+    """Batch-first params in the layout of :func:`make_lane_step` (lanes last)."""
+    return jax.tree.map(_to_last, params)
+
+
 def make_train_batch(spec: TrainSpec, lanes: int | None = None):
     """Returns ``train_batch(keys [N], params [N, ...]) -> TrainResult [N]``.
 
@@ -361,17 +413,11 @@ def make_train_batch(spec: TrainSpec, lanes: int | None = None):
     # joint's values over all runs are one contiguous vector (the per-run
     # code slices joints); tables and logs keep it first, so that one run's
     # row of actions is contiguous for its gathers and scatters.
-    state_axes = RunState(**{f: -1 for f in _LANES_LAST}, **{
-        f: 0 for f in RunState._fields if f not in _LANES_LAST})
-    step = jax.vmap(make_step(spec), in_axes=(state_axes, -1), out_axes=state_axes)
-    to_last = lambda x: jnp.moveaxis(x, 0, -1)
-
-    def to_layout(st):
-        return st._replace(**{f: jax.tree.map(to_last, getattr(st, f)) for f in _LANES_LAST})
+    step = make_lane_step(spec)
 
     def run_all(keys, params):
-        st = to_layout(init(keys, params))
-        params_t = jax.tree.map(to_last, params)
+        st = lanes_layout(init(keys, params))
+        params_t = params_layout(params)
         st = jax.lax.while_loop(lambda s: jnp.any(s.ep < K), lambda s: step(s, params_t), st)
         return _result(spec, st)
 
@@ -382,9 +428,9 @@ def make_train_batch(spec: TrainSpec, lanes: int | None = None):
         # differently, see train_batch).
         tables = jax.vmap(lambda k, p: episode_tables(spec, k, p))(keys, params)
         first = lambda tree, i: jax.tree.map(lambda x: x[i], tree)
-        st = to_layout(jax.vmap(lambda k, p, t: initial_state(spec, k, p, t))(
+        st = lanes_layout(jax.vmap(lambda k, p, t: initial_state(spec, k, p, t))(
             keys[:L], first(params, slice(0, L)), first(tables, slice(0, L))))
-        params_t = jax.tree.map(lambda x: to_last(x[:L]), params)
+        params_t = params_layout(first(params, slice(0, L)))
         template = _result(spec, _get_lane(st, 0))
         out = jax.tree.map(lambda x: jnp.zeros((N,) + x.shape, x.dtype), template)
 
