@@ -186,7 +186,11 @@ def run_bytes(spec: TrainSpec, params: Params) -> dict:
     cache_key = (spec, str(jax.tree.map(lambda a: (a.shape, str(a.dtype)), pair)))
     if cache_key in _RUN_BYTES:
         return _RUN_BYTES[cache_key]
-    J, S, A, K = spec.env.n_joints, spec.env.n_states, spec.env.n_actions, spec.episodes
+    J, K = spec.env.n_joints, spec.episodes
+    # The learner's tables (per-joint or centralized); lenient runs carry a
+    # temperature table of the same shape, which never leaves the device.
+    q_b = int(np.prod(spec.table_shape)) * 4
+    temp_b = q_b if spec.learner == "lenient" else 0
     T = len(spec.trace_episodes)
     keys = jax.ShapeDtypeStruct((2,), jax.random.key(0).dtype)
     state = jax.eval_shape(jax.vmap(make_init(spec)), keys, pair)
@@ -194,10 +198,10 @@ def run_bytes(spec: TrainSpec, params: Params) -> dict:
     # tracing the whole training loop for their exact shapes would cost
     # about a second per group before any work starts.
     state_b = _tree_bytes(state) // 2
-    out_b = state_b - (0 if spec.return_q else J * S * A * 4)
+    out_b = state_b - temp_b - (0 if spec.return_q else q_b)
     in_b = _tree_bytes(pair) // 2 + 8
     _RUN_BYTES[cache_key] = {
-        "q_tables": J * S * A * 4,
+        "q_tables": q_b,
         "logs": K * (4 + 1 + 4 + 4 + 4),
         "traces": T * ((spec.env.max_steps + 1) * J + 3) * 4,
         "state": state_b,
