@@ -144,6 +144,36 @@ def epsilon_greedy(q: jnp.ndarray, epsilon, word: jnp.ndarray) -> jnp.ndarray:
     return jnp.where(explore, random_action, greedy).astype(jnp.int32)
 
 
+def row_max(q: jnp.ndarray) -> jnp.ndarray:
+    """max over the last axis (actions) of q [..., A]: a chain of maxima for
+    a short row (XLA's CPU reductions over a short minor axis are slow), a
+    reduction otherwise; the same value either way, NaN included."""
+    if q.shape[-1] <= _UNROLL_MAX_ACTIONS:
+        return _max_columns([q[..., a] for a in range(q.shape[-1])])
+    return jnp.max(q, axis=-1)
+
+
+def action_value(q: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
+    """q[..., action] for rows q [..., A] and int actions [...]: a select
+    chain over the actions for a short row, a gather otherwise. The training
+    loop reads the TD target from the row it selected from with this, rather
+    than gathering from the table again with indices that depend on the
+    selection (which XLA fuses with a copy of the whole selection chain)."""
+    if q.shape[-1] <= _UNROLL_MAX_ACTIONS:
+        out = q[..., 0]
+        for a in range(1, q.shape[-1]):
+            out = jnp.where(action == a, q[..., a], out)
+        return out
+    return jnp.take_along_axis(q, action[..., None], axis=-1)[..., 0]
+
+
+def _max_columns(cols):
+    m = cols[0]
+    for c in cols[1:]:
+        m = jnp.maximum(m, c)
+    return m
+
+
 def kth_true(mask: jnp.ndarray, k) -> jnp.ndarray:
     """int32 index of the k-th (0-based) True entry of a 1-D mask (0 if
     there is none): the tie-break among maximal Q values."""
@@ -160,9 +190,7 @@ def _kth_tied_max_unrolled(q, lo):
     A NaN row has no maximal entry and gives action 0.
     """
     cols = [q[..., a] for a in range(q.shape[-1])]
-    m = cols[0]
-    for c in cols[1:]:
-        m = jnp.maximum(m, c)
+    m = _max_columns(cols)
     ties = [c == m for c in cols]
     n_ties = ties[0].astype(jnp.int32)
     for t in ties[1:]:

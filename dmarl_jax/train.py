@@ -163,32 +163,6 @@ def episode_goals(spec: TrainSpec, key, params: Params) -> jnp.ndarray:
     return jax.vmap(lambda w: env.sample_goal(uniforms_from_bits(w), params.env))(words)
 
 
-def _select(q, obs, epsilon, words):
-    """([N] epsilon-greedy actions, [N, A] the rows they were chosen from),
-    one agent per row of q [N, S, A]."""
-    rows = q[jnp.arange(q.shape[0]), obs]  # [N, A]
-    return jax.vmap(agents.epsilon_greedy, in_axes=(0, None, 0))(rows, epsilon, words), rows
-
-
-def _row_max(rows):
-    """[N] max over each row [N, A], as a chain of maxima over the actions
-    (XLA's CPU reductions over a short minor axis are slow)."""
-    out = rows[:, 0]
-    for a in range(1, rows.shape[-1]):
-        out = jnp.maximum(out, rows[:, a])
-    return out
-
-
-def _entry(rows, act):
-    """[N] rows[i, act[i]] as a select chain over the (few) actions: the
-    value is read from the row already gathered for the selection, not
-    gathered again with indices that depend on the selection."""
-    out = rows[:, 0]
-    for a in range(1, rows.shape[-1]):
-        out = jnp.where(act == a, rows[:, a], out)
-    return out
-
-
 def make_step(spec: TrainSpec):
     """Returns ``step(state, params) -> state``: one loop iteration of one
     run (vmappable)."""
@@ -233,22 +207,22 @@ def make_step(spec: TrainSpec):
         obs_new = env.observe(env_new, ep_p, pos)
         if central:
             obs_new = centralized.encode_state(obs_new, spec.env.n_bins)
-            act_new = centralized.epsilon_greedy(st.q[0, obs_new[0]], eps, words[:W], J, A_joint)[None]
+        # Each agent's row at its new state, gathered once: the selection and
+        # the TD target both read it.
+        rows = st.q[agent_ids, obs_new]  # [N, A]
+        if central:
+            act_new = centralized.epsilon_greedy(rows[0], eps, words[:W], J, A_joint)[None]
         else:
-            act_new, rows = _select(st.q, obs_new, eps, words[:W])
+            act_new = jax.vmap(agents.epsilon_greedy, in_axes=(0, None, 0))(rows, eps, words[:W])
 
         # TD update of every agent with the shared reward; no bootstrap at
         # termination, bootstrap at truncation; none in a reset iteration.
         q_sa = st.q[agent_ids, st.obs, st.act]
         discount = jnp.where(term, 0.0, params.agent.gamma)
-        if central or A_joint > agents._UNROLL_MAX_ACTIONS:
-            boot = (jnp.max(st.q[agent_ids, obs_new, :], axis=-1)
-                    if spec.learner in agents.MAX_TARGET_LEARNERS
-                    else st.q[agent_ids, obs_new, act_new])
-        elif spec.learner in agents.MAX_TARGET_LEARNERS:
-            boot = _row_max(rows)
+        if spec.learner in agents.MAX_TARGET_LEARNERS:
+            boot = agents.row_max(rows)
         else:
-            boot = _entry(rows, act_new)
+            boot = agents.action_value(rows, act_new)
         delta = r + discount * boot - q_sa
         s_idx = jnp.where(is_step, st.obs, S)  # out of bounds: dropped
         temp = st.temp

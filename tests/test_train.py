@@ -152,15 +152,17 @@ def test_fewer_lanes_than_runs_gives_the_same_runs_bitwise(lanes):
 
 def test_td_targets_read_from_the_selection_row_equal_the_gathers():
     """The SARSA target Q(s', a') and the max target are taken from the row
-    gathered for the selection (select chain, chain of maxima); they must
-    equal a direct gather and jnp.max, ties, infinities and NaN included."""
-    from dmarl_jax.train import _entry, _row_max  # noqa: PLC0415 (private helpers under test)
+    gathered for the selection (select chain, chain of maxima for short rows;
+    gather and reduction for long ones); they must equal a direct gather and
+    jnp.max, ties, infinities and NaN included."""
+    from dmarl_jax import agents  # noqa: PLC0415
 
     rng = np.random.default_rng(3)
-    rows = rng.integers(-2, 3, size=(64, 5)).astype(np.float32)  # many ties
-    rows[0, 2], rows[1, 0], rows[2, 4] = np.inf, -np.inf, np.nan
-    act = rng.integers(0, 5, size=64).astype(np.int32)
-    picked = np.asarray(jax.jit(_entry)(jnp.asarray(rows), jnp.asarray(act)))
-    np.testing.assert_array_equal(picked, rows[np.arange(64), act])
-    np.testing.assert_array_equal(np.asarray(jax.jit(_row_max)(jnp.asarray(rows))),
-                                  np.asarray(jnp.max(jnp.asarray(rows), axis=-1)))
+    for n_actions in (5, 40):  # the unrolled chains, and the generic path
+        rows = rng.integers(-2, 3, size=(64, n_actions)).astype(np.float32)  # many ties
+        rows[0, 2], rows[1, 0], rows[2, 4] = np.inf, -np.inf, np.nan
+        act = rng.integers(0, n_actions, size=64).astype(np.int32)
+        picked = np.asarray(jax.jit(agents.action_value)(jnp.asarray(rows), jnp.asarray(act)))
+        np.testing.assert_array_equal(picked, rows[np.arange(64), act])
+        np.testing.assert_array_equal(np.asarray(jax.jit(agents.row_max)(jnp.asarray(rows))),
+                                      np.asarray(jnp.max(jnp.asarray(rows), axis=-1)))
