@@ -41,8 +41,8 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 from dmarl_jax import config as C, train  # noqa: E402
+from bench.throughput import CONFIGS, batch_inputs, load  # noqa: E402
 
-CONFIGS = {"planar": "paper_planar.toml", "scara": "paper_scara.toml"}
 ITERATIONS = 2000  # per timed loop; runs of the paper configs need ~10,000 steps, so none finishes
 
 
@@ -84,13 +84,12 @@ def _body_kernels(hlo_text: str) -> int:
 
 
 def step_cost(robot: str, lanes_list) -> None:
-    cfg = C.load(ROOT / "configs" / CONFIGS[robot])
+    cfg = load(robot)
     spec = C.train_spec(cfg)
     step = train.make_lane_step(spec)
     rows = []
     for L in lanes_list:
-        keys = jax.random.split(jax.random.key(0), L)
-        pb = jax.tree.map(lambda x: jnp.broadcast_to(x, (L,) + x.shape), C.params(cfg))
+        keys, pb = batch_inputs(cfg, L)
         st = train.lanes_layout(jax.vmap(train.make_init(spec))(keys, pb))
         pt = train.params_layout(pb)
         fn, n = _loop(lambda s: step(s, pt), ITERATIONS)
