@@ -89,7 +89,8 @@ def devices_subprocess(robot: str, B: int, n_devices: int, lanes) -> dict:
 import json, time, jax, jax.numpy as jnp, numpy as np
 import sys; sys.path.insert(0, {str(ROOT)!r})
 from bench.throughput import load, batch_inputs
-from dmarl_jax import config as C, sharding, train
+from dmarl_jax import config as C, train
+from dmarl_jax.engine import sharding
 cfg = load({robot!r}); spec = C.train_spec(cfg)
 keys, pb = batch_inputs(cfg, {B})
 kd = jax.random.key_data(keys)

@@ -4,7 +4,7 @@
 
 Two measurements, in this process, compile excluded:
 
-1. One iteration of the batched loop (``train.make_lane_step``) on L lanes,
+1. One iteration of the batched loop (``train.lanes.make_lane_step``) on L lanes,
    every run busy (lockstep, nobody finishes): microseconds per iteration
    against L, fitted as ``fixed + L * per_lane``. ``fixed`` is paid once per
    iteration whatever the lane count (launching the loop body's kernels,
@@ -40,7 +40,8 @@ import numpy as np  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
-from dmarl_jax import config as C, train  # noqa: E402
+from dmarl_jax import config as C  # noqa: E402
+from dmarl_jax.train import lanes, run  # noqa: E402
 from bench.throughput import CONFIGS, batch_inputs, load  # noqa: E402
 
 ITERATIONS = 2000  # per timed loop; runs of the paper configs need ~10,000 steps, so none finishes
@@ -86,12 +87,12 @@ def _body_kernels(hlo_text: str) -> int:
 def step_cost(robot: str, lanes_list) -> None:
     cfg = load(robot)
     spec = C.train_spec(cfg)
-    step = train.make_lane_step(spec)
+    step = lanes.make_lane_step(spec)
     rows = []
     for L in lanes_list:
         keys, pb = batch_inputs(cfg, L)
-        st = train.lanes_layout(jax.vmap(train.make_init(spec))(keys, pb))
-        pt = train.params_layout(pb)
+        st = lanes.lanes_layout(jax.vmap(run.make_init(spec))(keys, pb))
+        pt = lanes.params_layout(pb)
         fn, n = _loop(lambda s: step(s, pt), ITERATIONS)
         exe = fn.lower(st, n).compile()
         kernels = _body_kernels(exe.as_text())

@@ -1,3 +1,36 @@
-"""dmarl_jax: distributed (per-joint) tabular RL on multi-link robot arms in JAX."""
+"""dmarl_jax: distributed (per-joint) tabular reinforcement learning on
+multi-link robot arms, as one vectorised JAX program.
 
-__version__ = "0.1.0"
+The package is layered; each layer imports only the ones above it here:
+
+- ``core``: robots, kinematics, observations, rewards, random words, the env;
+- ``agents``: TD targets, action selection, schedules, learners, architectures;
+- ``train``: one run as a pure function, the lockstep lane batcher, greedy rollouts;
+- ``config``: the TOML schema, its checks, sweep grids, the build of specs and params;
+- ``engine``: plans, execution, sharding, the results store, controllers;
+- ``report``: metrics, tables, figures;
+- ``sweep``, ``control``, ``plots``: the command lines.
+
+``dmarl_jax.env``, ``dmarl_jax.robots``, ``dmarl_jax.kinematics`` and
+``dmarl_jax.metrics`` name the modules of ``core`` and ``report`` that users
+reach for most (loaded on first use).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.2.0"
+
+_SHORT_NAMES = {
+    "env": "dmarl_jax.core.env",
+    "robots": "dmarl_jax.core.robots",
+    "kinematics": "dmarl_jax.core.kinematics",
+    "metrics": "dmarl_jax.report.metrics",
+}
+
+
+def __getattr__(name: str):
+    if name in _SHORT_NAMES:
+        return importlib.import_module(_SHORT_NAMES[name])
+    raise AttributeError(f"module 'dmarl_jax' has no attribute {name!r}")

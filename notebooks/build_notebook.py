@@ -52,7 +52,7 @@ numbers do:
 6. conclusions, written from the numbers computed above.
 
 Everything runs through `dmarl_jax` (the protocol configs of the main job,
-`runner.run_experiment`, `metrics`, `plots`). The full notebook takes one to
+`engine.execute.run_experiment`, `report.metrics`, `report.figures`). The full notebook takes one to
 two minutes on a 2-core CPU; `DMARL_NOTEBOOK_QUICK=1` shrinks it to a smoke
 test (4 restarts x 20 episodes), whose numbers mean nothing.
 """)
@@ -67,7 +67,10 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 from IPython.display import Markdown, display
 
-from dmarl_jax import config as C, metrics, plots, rewards, runner
+from dmarl_jax import config as C, train
+from dmarl_jax.core import rewards
+from dmarl_jax.engine import execute, plan
+from dmarl_jax.report import figures as plots, metrics
 from dmarl_jax.sweep import builtin_config_path
 
 QUICK = os.environ.get("DMARL_NOTEBOOK_QUICK", "") not in ("", "0")
@@ -86,7 +89,7 @@ N_SHAPES = [0.5, 1.0, 2.0, 3.0, 5.0]
 HEAD = metrics.DEFAULT_DEFINITION
 plt.rcParams.update({"figure.dpi": 72, "savefig.dpi": 72})
 
-# The main job's protocols (README, "Reproduction"), at this notebook's size.
+# The main job's protocols (docs/protocol.md), at this notebook's size.
 base = {}
 for robot, file in [("planar", "paper_planar.toml"), ("scara", "paper_scara.toml")]:
     cfg = C.load(builtin_config_path(file))
@@ -103,7 +106,7 @@ for robot, cfg in base.items():
 md(r"""
 ## 1. The shapes of eq. (4) and (5)
 
-The library's own reward functions (`dmarl_jax.rewards`), vmapped over $n$.
+The library's own reward functions (`dmarl_jax.core.rewards`), vmapped over $n$.
 An episode ends as soon as $d \le$ tolerance, so eq. (4) is only ever
 evaluated on $[0, \text{tol}]$; eq. (5) sees every distance in the workspace
 (up to about 23 on the planar arm and 40 on the SCARA).
@@ -161,11 +164,11 @@ Each robot keeps its protocol and changes only the reward: $n$ in both
 equations, and eq. (5)'s $\beta$, i.e. the weight of the step punishments
 against the goal bonus (eq. (4)'s $\beta$ stays 1 on the planar arm and
 $10^8$ on the SCARA, whose elbow penalty also stays). Every value swept is a
-traced parameter, so `runner.run_experiment` runs all settings x restarts
+traced parameter, so `execute.run_experiment` runs all settings x restarts
 of a robot in lockstep as **one** compiled, vmapped program.
 
 Episodes to convergence use the headline definition (`sustained_success`,
-README). Two summaries: the mean over the runs that converged, with its
+docs/convergence.md). Two summaries: the mean over the runs that converged, with its
 bootstrap 95% CI, and the *censored* mean, where a run that never converged
 counts as the number of episodes: one figure that penalises both slow and
 failed runs, also with a bootstrap 95% CI.
@@ -182,7 +185,7 @@ sweep_cfg = {
 PROTOCOL_STEP_BETA = {"planar": 1.0, "scara": 1e-4}
 sweep = {}
 for robot, cfg in sweep_cfg.items():
-    res = runner.run_experiment(cfg)
+    res = execute.run_experiment(cfg)
     sweep[robot] = res
     print(f"{robot:>6}: {len(res.overrides)} settings x {RESTARTS} restarts = {len(res.overrides) * RESTARTS} runs; "
           f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s ({res.run_steps / res.run_s:.3g} steps/s)")
@@ -255,21 +258,21 @@ every TD error and every Q value is multiplied by $\beta$: in exact arithmetic
 the argmax, hence every action and every run, would be the same for any
 $\beta > 0$. To see it, this cell runs the planar protocol for several
 $\beta$ with the *same* keys, one batch through the library's lower-level
-API (`runner.stack_params`, `runner.run_keys`, `train.make_train_batch`);
-the keys are the main job's, so $\beta = 1$ here is exactly the README's
+API (`plan.stack_params`, `plan.run_keys`, `train.make_train_batch`);
+the keys are the main job's, so $\beta = 1$ here is exactly the main job's
 planar run. In float32 the rounding differs with $\beta$, and a learning run
 amplifies any difference, so a run that does diverge goes on like a run
 with another seed.
 """)
 
 code(r"""
-from dmarl_jax import grid
+from dmarl_jax.config import grids
 
 pcfg = base["planar"]
 spec = C.train_spec(pcfg)
-params = runner.stack_params([C.params(C.set_value(pcfg, "reward.beta", b)) for b in COMMON_BETAS], RESTARTS)
-keys = runner.run_keys(pcfg["experiment"]["seed"], [grid.setting_id({})] * len(COMMON_BETAS), RESTARTS)
-out = jax.block_until_ready(runner.jitted_train_batch(spec)(keys, params))  # [len(COMMON_BETAS) * R] runs
+params = plan.stack_params([C.params(C.set_value(pcfg, "reward.beta", b)) for b in COMMON_BETAS], RESTARTS)
+keys = plan.run_keys(pcfg["experiment"]["seed"], [grids.setting_id({})] * len(COMMON_BETAS), RESTARTS)
+out = jax.block_until_ready(jax.jit(train.make_train_batch(spec))(keys, params))  # [len(COMMON_BETAS) * R] runs
 c_steps = np.asarray(out.steps).reshape(len(COMMON_BETAS), RESTARTS, -1)
 c_succ = np.asarray(out.success).reshape(len(COMMON_BETAS), RESTARTS, -1)
 ref = COMMON_BETAS.index(1.0)
@@ -316,7 +319,7 @@ def kind_label(ov):
 
 kinds, kind_stats = {}, {}
 for robot, cfg in kinds_cfg.items():
-    kinds[robot] = runner.run_experiment(cfg)
+    kinds[robot] = execute.run_experiment(cfg)
     kind_stats[robot] = [censored_stats(kinds[robot].arrays["success"][i], kinds[robot].arrays["steps"][i])
                          for i in range(len(kinds[robot].overrides))]
     print(f"\n{robot} ({kinds[robot].compile_s:.1f} s compile, {kinds[robot].run_s:.1f} s run)")

@@ -90,6 +90,22 @@ def robot_from_config(cfg: dict) -> DHRobot:
     )
 
 
+def dh_product64(theta, d, a, alpha, prismatic, q):
+    """float64 reference: product of Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
+    T = np.eye(4)
+    for i in range(len(a)):
+        th = theta[i] + (0.0 if prismatic[i] else q[i])
+        di = d[i] + (q[i] if prismatic[i] else 0.0)
+        Rz = np.array([[np.cos(th), -np.sin(th), 0, 0], [np.sin(th), np.cos(th), 0, 0],
+                       [0, 0, 1, 0], [0, 0, 0, 1]])
+        Tz = np.eye(4); Tz[2, 3] = di
+        Tx = np.eye(4); Tx[0, 3] = a[i]
+        ca, sa = np.cos(alpha[i]), np.sin(alpha[i])
+        Rx = np.array([[1, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1]])
+        T = T @ Rz @ Tz @ Tx @ Rx
+    return T
+
+
 def dh_matrix(theta, d, a, alpha) -> np.ndarray:
     """One standard DH link transform Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
     ct, st = np.cos(F32(theta)), np.sin(F32(theta))

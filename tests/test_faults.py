@@ -13,7 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dmarl_jax import config as C, grid, results, runner, sweep
+from dmarl_jax import config as C, sweep
+from dmarl_jax.config import grids as grid
+from dmarl_jax.engine import execute, store as results
+from dmarl_jax.report import tables
 from dmarl_jax.sweep import builtin_config_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,9 +32,9 @@ def expected():
     for item in SETS:
         k, v = item.split("=")
         cfg = C.set_value(cfg, k, C.parse_value(v))
-    res = runner.run_experiment(cfg, chunk_runs=8)
+    res = execute.run_experiment(cfg, chunk_runs=8)
     arrays = {f"smoke.{k}": v for k, v in res.arrays.items()}
-    return arrays, results.csv_text(sweep.summary_rows(res))
+    return arrays, results.csv_text(tables.summary_rows(res))
 
 
 def check_folder(folder: Path, want_arrays, want_csv):
@@ -77,6 +80,7 @@ def wait_for_chunks(proc, folder: Path, n: int, timeout: float = 120.0):
         time.sleep(0.005)
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume(tmp_path):
     want_arrays, want_csv = expected()
     folder = tmp_path / "sweep"
@@ -126,27 +130,7 @@ def test_a_crash_while_writing_the_final_files_leaves_the_folder_incomplete(tmp_
     monkeypatch.setattr(results, "atomic_save_npz", real)
     assert sweep.main(["--resume", str(folder), "--quiet"]) == 0
     loaded = results.load(folder)
-    ref = runner.run_experiment(C.load(SMOKE), chunk_runs=4)
+    ref = execute.run_experiment(C.load(SMOKE), chunk_runs=4)
     for k, v in ref.arrays.items():
         np.testing.assert_array_equal(loaded["arrays"][f"smoke.{k}"], v)
     capsys.readouterr()
-
-
-def test_a_second_sweep_cannot_write_a_locked_folder(tmp_path):
-    folder = tmp_path / "locked"
-    with results.FolderLock(folder):
-        with pytest.raises(RuntimeError, match="another sweep"):
-            results.FolderLock(folder).acquire()
-    with results.FolderLock(folder):  # released: free again
-        pass
-
-
-def test_a_chunk_of_another_plan_is_computed_again(tmp_path):
-    store = results.FolderStore(tmp_path)
-    store.save("e-0-0", "plan-a", {"steps": np.zeros((4, 3), np.int32)})
-    assert store.load("e-0-0", "plan-a", 4) is not None
-    assert store.load("e-0-0", "plan-b", 4) is None  # another plan
-    assert store.load("e-0-0", "plan-a", 5) is None  # another chunk size
-    store.path("e-0-1").write_bytes(b"PK\x03\x04 not a whole file")
-    assert store.load("e-0-1", "plan-a", 4) is None
-    assert grid.count(C.load(SMOKE)) == 4

@@ -2,6 +2,7 @@
 DMARL_NOTEBOOK_QUICK=1), and the committed copy is the one
 notebooks/build_notebook.py generates."""
 
+import pytest
 import importlib.util
 from pathlib import Path
 
@@ -29,6 +30,7 @@ def test_committed_notebook_matches_its_builder():
     assert not errors
 
 
+@pytest.mark.slow
 def test_notebook_executes_quick(monkeypatch, tmp_path):
     monkeypatch.setenv("DMARL_NOTEBOOK_QUICK", "1")
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")

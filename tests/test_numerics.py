@@ -7,7 +7,8 @@ import pytest
 import jax
 import jax.numpy as jnp
 
-from dmarl_jax import config as C, rewards
+from dmarl_jax import config as C
+from dmarl_jax.core import rewards
 from dmarl_jax.train import make_train_batch
 
 F32 = np.finfo(np.float32)

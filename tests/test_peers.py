@@ -30,7 +30,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # bench/ is not installed, only importable from the checkout
 
 from bench.peers import common, numpy_batch, python_loop  # noqa: E402
-from dmarl_jax import config, kinematics, train  # noqa: E402
+from dmarl_jax import config, train  # noqa: E402
+from dmarl_jax.core import kinematics  # noqa: E402
 
 import numpy_reference as ref  # noqa: E402
 
@@ -165,6 +166,7 @@ def _assert_not_vacuous(result, events, label):
     assert events["explored"] and events["informed_greedy"], (label, events)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_peers_match_library(case, words):
     """Both peers give the library's episodes from the library's draws."""
@@ -178,6 +180,7 @@ def test_peers_match_library(case, words):
     _assert_same(python_loop.train_runs(cfg, key_data, return_q=True), lib, f"{case} python_loop")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(REFERENCE_ONLY))
 def test_peers_match_reference(case, words):
     """Branches the library cases leave out, against the reference."""

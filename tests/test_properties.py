@@ -17,10 +17,17 @@ import jax
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
 
-from dmarl_jax import config as C, grid, metrics, robots
-from dmarl_jax.kinematics import end_effector_position, forward_kinematics, link_transforms
+from dmarl_jax import config as C
+from dmarl_jax.agents import learners
+from dmarl_jax.config import grids as grid
+from dmarl_jax.config.files import toml_value
+from dmarl_jax.config.schema import F32_TINY
+from dmarl_jax.train import run as run_mod
+from dmarl_jax.core import robots
+from dmarl_jax.report import metrics
+from dmarl_jax.core.kinematics import end_effector_position, forward_kinematics, link_transforms
 
-from test_kinematics import numpy_dh
+from numpy_reference import dh_product64 as numpy_dh
 
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True, database=None)
 
@@ -117,11 +124,19 @@ def raw_configs(draw):
         "reward": {"kind": draw(st.sampled_from(["continuous", "discrete", "authors"])),
                    "beta": draw(f32(1e-6, 1e6)), "n": draw(f32(0, 8)), "epsilon": draw(f32(0, 10)),
                    "elbow_joint": draw(st.integers(0, J - 1))},
-        "agent": {"learner": draw(st.sampled_from(["sarsa", "q_learning", "hysteretic"])),
+        "agent": {"learner": draw(st.sampled_from(learners.NAMES)),
+                  "architecture": "per_joint",
+                  "tie_break": draw(st.sampled_from(["random", "first"])),
+                  "bootstrap_terminal": draw(st.booleans()),
                   "alpha": draw(f32(1e-3, 1)), "gamma": draw(f32(0, 1)),
                   "epsilon": draw(f32(0, 1)), "q_init": draw(f32(-1e6, 1e6))},
         "metrics": {"definition": draw(st.sampled_from(list(metrics.DEFINITIONS)))},
     }
+    if J <= 3 and draw(st.booleans()):
+        # A centralized table small enough to be accepted (27 x 2^3 x 5^3 at most).
+        raw["agent"]["architecture"] = "centralized"
+        raw["observation"]["joint_bins"] = draw(st.integers(0, 2))
+        raw["actions"]["increments"] = raw["actions"]["increments"][:5]
     if draw(st.booleans()):
         raw["sweep"] = {"grid": {"agent.alpha": draw(st.lists(f32(1e-3, 1), min_size=1, max_size=3,
                                                               unique=True)),
@@ -129,10 +144,12 @@ def raw_configs(draw):
     return raw
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(raw_configs())
 def test_config_dump_and_parse_round_trip(raw):
     cfg = C.validate(raw, "random")
+    assert_one_step_traces(cfg)
     text = C.dumps(cfg)
     again = C.validate(tomllib.loads(text), "dumped")
     assert again == cfg
@@ -142,10 +159,10 @@ def test_config_dump_and_parse_round_trip(raw):
 
 
 @SETTINGS
-@given(finite(-3e38, 3e38).filter(lambda x: x == 0 or abs(x) >= C.F32_TINY))
+@given(finite(-3e38, 3e38).filter(lambda x: x == 0 or abs(x) >= F32_TINY))
 def test_any_float32_range_value_survives_set_and_parse(x):
     cfg = C.validate({})  # continuous rewards: reward.goal_value is free
-    out = C.set_value(cfg, "reward.goal_value", C.parse_value(C._toml_value(x)))
+    out = C.set_value(cfg, "reward.goal_value", C.parse_value(toml_value(x)))
     assert out["reward"]["goal_value"] == x
 
 
@@ -173,10 +190,8 @@ def junk_configs(draw):
             raw["sweep"] = {"settings": draw(st.one_of(
                 st.lists(st.fixed_dictionaries({d: SCALARS for d in dotted}), max_size=2), SCALARS))}
         elif mode == "random":
-            # No None bounds: grid.validate_sweep compares them unchecked (a
-            # Python-API-only input: TOML has no null).
-            raw["sweep"] = {"random": {d: draw(st.lists(SCALARS.filter(lambda v: v is not None), max_size=3))
-                                       for d in dotted},
+            # None bounds included: the Python API can pass them (TOML has no null).
+            raw["sweep"] = {"random": {d: draw(st.lists(SCALARS, max_size=3)) for d in dotted},
                             "samples": draw(st.one_of(st.integers(-1, 5), SCALARS))}
         else:
             raw["sweep"] = draw(st.dictionaries(st.sampled_from(list(grid.SWEEP_KEYS) + ["gird"]), VALUES,
@@ -188,10 +203,27 @@ def junk_configs(draw):
 @given(st.one_of(junk_configs(), st.dictionaries(st.text(max_size=3), VALUES, max_size=2)))
 def test_arbitrary_input_is_accepted_or_refused_in_one_line(raw):
     try:
-        C.validate(raw, "fuzz.toml")
+        cfg = C.validate(raw, "fuzz.toml")
     except C.ConfigError as err:
         msg = str(err)
         assert msg.startswith("fuzz.toml: ") and "\n" not in msg, msg
+        return
+    # An accepted config builds a run whose first iteration traces (a shape
+    # or type error would show here, before any compile), for every setting.
+    for ov in grid.expand(cfg)[:2]:
+        assert_one_step_traces(C.with_overrides(cfg, ov) if ov else cfg)
+
+
+def assert_one_step_traces(cfg):
+    """The config's spec and params build, and one loop iteration of a run
+    traces to a state of the initial state's shapes (jax.eval_shape: no
+    compile)."""
+    base = {k: v for k, v in cfg.items() if k != "sweep"}
+    spec, params = C.train_spec(base), C.params(base)
+    key = jax.random.key(0)
+    st0 = jax.eval_shape(run_mod.make_init(spec), key, params)
+    st1 = jax.eval_shape(lambda k, p: run_mod.make_step(spec)(run_mod.make_init(spec)(k, p), p), key, params)
+    assert jax.tree.map(lambda a: (a.shape, a.dtype), st0) == jax.tree.map(lambda a: (a.shape, a.dtype), st1)
 
 
 TEXTS = st.one_of(st.text(max_size=8), st.sampled_from(["nan", "inf", "-inf", "1e400", "[]", "[1, 2]", "{}",

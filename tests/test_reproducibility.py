@@ -17,7 +17,8 @@ import pytest
 import jax
 import jax.numpy as jnp
 
-from dmarl_jax import config as C, runner
+from dmarl_jax import config as C
+from dmarl_jax.engine import execute
 from dmarl_jax.train import make_train, make_train_batch
 
 HERE = Path(__file__).resolve().parent
@@ -70,6 +71,7 @@ def reference() -> dict:
 
 # -- batch sizes and chunks ---------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_run_is_the_same_alone_and_in_batches_of_1_2_5_13():
     spec, _, fn = problem()
     keys, params = runs()
@@ -86,6 +88,7 @@ def test_a_run_is_the_same_alone_and_in_batches_of_1_2_5_13():
         assert_identical({k: v[pos] for k, v in out.items()}, {k: v[target] for k, v in ref.items()})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("chunks", [[5, 5, 2, 1], [2, 2, 2, 2, 2, 2, 1]], ids=str)
 def test_chunked_runs_equal_one_batch(chunks):
     _, _, fn = problem()
@@ -109,7 +112,7 @@ DEVICE_PLANS = ((4, 4), (2, 6))
 
 
 def run_swept(**plan_kwargs) -> dict:
-    return runner.run_experiment(C.validate(SWEPT), **RUNNER_KW, **plan_kwargs).arrays
+    return execute.run_experiment(C.validate(SWEPT), **RUNNER_KW, **plan_kwargs).arrays
 
 
 @functools.cache
@@ -117,6 +120,7 @@ def runner_reference() -> dict:
     return run_swept()
 
 
+@pytest.mark.slow
 def test_runner_chunk_size_changes_no_number():
     # 12 runs in chunks of 5: 5, 5 and a remainder of 2.
     assert_identical(run_swept(chunk_runs=5), runner_reference())
@@ -154,11 +158,13 @@ def group(saved: dict, prefix: str) -> dict:
     return {k[len(prefix) + 1:]: v for k, v in saved.items() if k.startswith(prefix + ".")}
 
 
+@pytest.mark.slow
 def test_another_process_gives_the_same_numbers(tmp_path):
     saved = run_worker(tmp_path, 1)
     assert_identical(group(saved, "one"), runner_reference())
 
 
+@pytest.mark.slow
 def test_any_device_count_gives_the_same_numbers(tmp_path):
     saved = run_worker(tmp_path, 4)
     for n_dev, chunk in DEVICE_PLANS:

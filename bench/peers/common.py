@@ -29,7 +29,7 @@ SCARA_LINK_LENGTHS = (20.0, 20.0)
 GOAL_DRAW = 1 << 31
 
 # The library's rewards compute beta * d**n as 2**(log2 beta + n log2 d) with
-# the exponent clipped here (dmarl_jax.rewards.LOG2_MAX_MAGNITUDE), so huge
+# the exponent clipped here (dmarl_jax.core.rewards.LOG2_MAX_MAGNITUDE), so huge
 # magnitudes saturate rather than overflow.
 LOG2_MAX_MAGNITUDE = 115.0
 
@@ -89,7 +89,7 @@ def draw_words(key_data, index, n_words: int) -> np.ndarray:
 
     Block b of draw ``index`` is Threefry-2x32 of the counter (index, b)
     under the run's key; its outputs are words b and n_blocks + b
-    (``dmarl_jax.random.draw_words``).
+    (``dmarl_jax.core.random.draw_words``).
 
     Args:
       key_data: [R, 2] uint32 key words of R runs.

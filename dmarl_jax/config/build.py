@@ -1,0 +1,125 @@
+"""From a validated config to what a run is made of: the robot, the static
+:class:`~dmarl_jax.train.spec.TrainSpec` (with the learner and architecture
+values the config names) and the traced :class:`~dmarl_jax.train.spec.Params`."""
+
+from __future__ import annotations
+
+import numpy as np
+import jax.numpy as jnp
+
+from dmarl_jax.agents import architectures, learners
+from dmarl_jax.agents.base import AgentParams
+from dmarl_jax.config.schema import SCHEMA
+from dmarl_jax.core import robots
+from dmarl_jax.core.env import EnvParams, EnvSpec
+from dmarl_jax.core.kinematics import position_single
+from dmarl_jax.core.rewards import RewardParams
+from dmarl_jax.train.spec import Params, TrainSpec
+
+
+def n_joints(cfg: dict) -> int:
+    """Joints of the config's robot."""
+    r = cfg["robot"]
+    if r["name"] == "scara":
+        return 4
+    if r["name"] == "planar_3link":
+        return 3
+    return r["n_links"]
+
+
+def make_robot(cfg: dict) -> robots.Robot:
+    """The config's robot."""
+    r = cfg["robot"]
+    continuous = r["joints"] == "continuous"
+    if r["name"] == "scara":
+        return robots.scara(d4_max=r["d4_max"])
+    if r["name"] == "planar_3link":
+        lengths = r["lengths"] or robots.PLANAR_3LINK_LENGTHS
+        return robots.planar_chain(3, lengths, continuous=continuous)
+    return robots.planar_chain(r["n_links"], r["lengths"], continuous=continuous)
+
+
+def env_spec(cfg: dict) -> EnvSpec:
+    """The static structure of the config's task."""
+    return EnvSpec(
+        n_joints=n_joints(cfg),
+        n_actions=len(np.atleast_1d(cfg["actions"]["increments"])),
+        n_bins=cfg["observation"]["joint_bins"],
+        angle_mode=cfg["observation"]["angle"],
+        goal_mode=cfg["env"]["goal"],
+        first_quadrant=cfg["env"]["first_quadrant"],
+        start=cfg["env"]["start"],
+        reward_kind=cfg["reward"]["kind"],
+        elbow_joint=cfg["reward"]["elbow_joint"],
+        max_steps=cfg["env"]["max_steps"],
+    )
+
+
+def train_spec(cfg: dict, trace_episodes=(), return_q=False) -> TrainSpec:
+    """The static part of a config: shapes, learner, architecture, options."""
+    ag = cfg["agent"]
+    return TrainSpec(env=env_spec(cfg), episodes=cfg["experiment"]["episodes"],
+                     learner=learners.get(ag["learner"]),
+                     architecture=architectures.get(ag["architecture"]),
+                     tie_break=ag["tie_break"], bootstrap_terminal=ag["bootstrap_terminal"],
+                     shaping=cfg["reward"]["shaping"], trace_episodes=tuple(trace_episodes),
+                     return_q=return_q)
+
+
+def static_key(cfg: dict) -> tuple:
+    """Everything static in a config (settings with equal keys share one
+    compiled program)."""
+    items = []
+    for section, fields in SCHEMA.items():
+        for key, f in fields.items():
+            shapes = f.static and (section != "experiment" or key == "episodes")
+            if shapes:
+                v = cfg[section][key]
+                items.append((f"{section}.{key}", tuple(v) if isinstance(v, list) else v))
+    if cfg["robot"]["name"] != "planar_chain":
+        items = [(k, v) for k, v in items if k != "robot.n_links"]
+    return tuple(items)
+
+
+def _per_joint(value, J):
+    arr = np.asarray(value, np.float32)
+    return jnp.asarray(np.broadcast_to(arr, (J,)).copy())
+
+
+def params(cfg: dict) -> Params:
+    """The traced part of a config, as float32 arrays."""
+    robot = make_robot(cfg)
+    J = robot.n_joints
+    e, rw, ag = cfg["env"], cfg["reward"], cfg["agent"]
+    f32 = lambda x: jnp.asarray(x, jnp.float32)
+    lo = robot.lower if e["goal_q_low"] is None else _per_joint(e["goal_q_low"], J)
+    hi = robot.upper if e["goal_q_high"] is None else _per_joint(e["goal_q_high"], J)
+    goal_z = position_single(robot, robot.home)[2] if e["goal_z"] == "home" else f32(e["goal_z"])
+    pick = lambda k, fallback: rw[k] if rw[k] is not None else rw[fallback]
+    reward = RewardParams(
+        goal_beta=f32(pick("goal_beta", "beta")), goal_n=f32(pick("goal_n", "n")),
+        step_beta=f32(pick("step_beta", "beta")), step_n=f32(pick("step_n", "n")),
+        step_eps=f32(rw["epsilon"]), elbow_offset=f32(rw["elbow_offset"]),
+        elbow_gain=f32(rw["elbow_gain"]), goal_value=f32(rw["goal_value"]),
+        step_value=f32(rw["step_value"]), fail_value=f32(rw["fail_value"]),
+        shaping_beta=f32(rw["shaping_beta"]), shaping_n=f32(rw["shaping_n"]),
+        shaping_gamma=f32(ag["gamma"] if rw["shaping_gamma"] is None else rw["shaping_gamma"]),
+    )
+    env_params = EnvParams(
+        robot=robot,
+        increments=jnp.asarray(np.atleast_1d(cfg["actions"]["increments"]).astype(np.float32)),
+        step_size=_per_joint(cfg["actions"]["step"], J),
+        tolerance=f32(e["tolerance"]), dead_zone=f32(cfg["observation"]["dead_zone"]),
+        goal_q_low=lo, goal_q_high=hi,
+        goal_r_low=f32(e["goal_r_low"]), goal_r_high=f32(e["goal_r_high"]),
+        goal_phi_low=f32(e["goal_phi_low"]), goal_phi_high=f32(e["goal_phi_high"]),
+        goal_z=f32(goal_z), reward=reward,
+    )
+    agent = AgentParams(
+        alpha=f32(ag["alpha"]), alpha_decay=f32(ag["alpha_decay"]), alpha_min=f32(ag["alpha_min"]),
+        alpha_neg=f32(ag["alpha_neg"]), gamma=f32(ag["gamma"]), epsilon=f32(ag["epsilon"]),
+        epsilon_decay=f32(ag["epsilon_decay"]), epsilon_min=f32(ag["epsilon_min"]),
+        q_init=f32(ag["q_init"]), lenient_k=f32(ag["lenient_k"]),
+        lenient_decay=f32(ag["lenient_decay"]), lenient_t0=f32(ag["lenient_t0"]),
+    )
+    return Params(env=env_params, agent=agent)

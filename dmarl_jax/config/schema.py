@@ -1,0 +1,300 @@
+"""The config schema: every key of a TOML config, its type, default, range
+and documentation, and the coercion of raw TOML values to them.
+
+Declarative: no arrays and no JAX code here. The choices of static keys
+that a lower layer implements (robots, reward kinds, goal and start modes,
+angle modes, learners, architectures) are that layer's own name lists;
+everything else a config must satisfy is checked in
+:mod:`dmarl_jax.config.checks`.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from dmarl_jax.agents import architectures, learners
+from dmarl_jax.agents.base import TIE_BREAKS
+from dmarl_jax.core import env as env_mod, observations, rewards, robots
+
+#: The episodes-to-convergence definitions of :mod:`dmarl_jax.report.metrics`
+#: (which checks that it implements exactly these), the first the default.
+CONVERGENCE_DEFINITIONS = ("sustained_success", "success_thereafter", "first_streak", "steps_plateau")
+
+class ConfigError(ValueError):
+    """A config is invalid; the message names the source, the key and what is
+    allowed, on one line."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Field:
+    """One config key.
+
+    kind: ``int``, ``float``, ``bool``, ``str``, ``floats`` (a number or a
+    list of numbers), ``floats_or_none``, ``float_or_home``.
+    static: True when the key fixes shapes or control flow (a sweep over it
+    compiles one program per value); False when it is a traced value.
+    """
+
+    kind: str
+    default: Any
+    doc: str
+    static: bool = False
+    choices: tuple | None = None
+    check: Callable[[Any], bool] | None = None
+    allowed: str = ""
+
+
+def _rng(lo, hi, lo_open=False, hi_open=False):
+    def check(x):
+        ok_lo = x > lo if lo_open else x >= lo
+        ok_hi = x < hi if hi_open else x <= hi
+        return ok_lo and ok_hi
+    text = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+    return check, text
+
+
+def _f(kind, default, doc, static=False, choices=None, rng=None):
+    check, allowed = rng if rng else (None, "")
+    if choices:
+        allowed = " | ".join(map(str, choices))
+    return Field(kind, default, doc, static, choices, check, allowed)
+
+
+INF = math.inf
+POS = _rng(0, INF, lo_open=True)
+NONNEG = _rng(0, INF)
+UNIT_OPEN0 = _rng(0, 1, lo_open=True)
+UNIT = _rng(0, 1)
+
+SCHEMA: dict[str, dict[str, Field]] = {
+    "experiment": {
+        "name": _f("str", "run", "label of the experiment in tables and folders", static=True),
+        "seed": _f("int", 0, "base seed; each (setting, restart) folds in its own index", static=True,
+                   rng=_rng(0, 2**31 - 1)),
+        "restarts": _f("int", 30, "independent runs per setting", static=True, rng=_rng(1, 10**7)),
+        "episodes": _f("int", 100, "episodes per run", static=True, rng=_rng(1, 10**6)),
+    },
+    "robot": {
+        "name": _f("str", "planar_3link", "robot model", static=True, choices=tuple(robots.ROBOTS)),
+        "n_links": _f("int", 3, "links of planar_chain", static=True, rng=_rng(1, 64)),
+        "lengths": _f("floats_or_none", None, "link lengths of a planar robot (default: paper Table 1)"),
+        "joints": _f("str", "continuous", "planar revolute joints wrap (continuous) or clip to [-pi, pi]",
+                     static=True, choices=("continuous", "clipped")),
+        "d4_max": _f("float", 2.0, "SCARA prismatic range [0, d4_max]", rng=POS),
+    },
+    "env": {
+        "max_steps": _f("int", 400, "step limit of an episode (truncation)", static=True,
+                        rng=_rng(1, 10**7)),
+        "tolerance": _f("float", 1.0, "goal reached when distance <= tolerance", rng=POS),
+        "start": _f("str", "home", "episode start pose", static=True, choices=env_mod.START_MODES),
+        "goal": _f("str", "joints", "goal sampling", static=True, choices=env_mod.GOAL_MODES),
+        "goal_q_low": _f("floats_or_none", None, "joints goals: lower corner of the sampled box (default: limits)"),
+        "goal_q_high": _f("floats_or_none", None, "joints goals: upper corner (default: limits)"),
+        "goal_r_low": _f("float", 20.0, "annulus goals: inner radius", rng=NONNEG),
+        "goal_r_high": _f("float", 38.0, "annulus goals: outer radius", rng=NONNEG),
+        "goal_phi_low": _f("float", -math.pi, "annulus goals: lowest angle (rad)"),
+        "goal_phi_high": _f("float", math.pi, "annulus goals: highest angle (rad)"),
+        "first_quadrant": _f("bool", False, "annulus goals: take |x|, |y| (authors' code)", static=True),
+        "goal_z": _f("float_or_home", "home", "annulus goals: z, or 'home' for the tool z at home"),
+    },
+    "observation": {
+        "joint_bins": _f("int", 0, "joint-angle bins per agent; 0 = goal index only", static=True,
+                         rng=_rng(0, 4096)),
+        "angle": _f("str", "relative", "binned joint feature", static=True,
+                    choices=observations.ANGLE_MODES),
+        "dead_zone": _f("float", 0.0, "half-width of the zero band of the goal index", rng=NONNEG),
+    },
+    "actions": {
+        "increments": _f("floats", [-2.0, -1.0, 0.0, 1.0, 2.0], "action multipliers (count is static)",
+                         static=True),
+        "step": _f("floats", 0.01, "increment unit, one number or one per joint", rng=POS),
+    },
+    "reward": {
+        "kind": _f("str", "continuous", "reward function", static=True, choices=rewards.REWARD_KINDS),
+        "beta": _f("float", 1.0, "eq. (4)/(5) beta, for goal and punishment unless split", rng=POS),
+        "n": _f("float", 2.0, "eq. (4)/(5) exponent n, unless split", rng=_rng(0, 64)),
+        "epsilon": _f("float", 0.0, "eq. (5) constraint term epsilon", rng=NONNEG),
+        "goal_beta": _f("float", None, "eq. (4) beta (default: beta)", rng=POS),
+        "goal_n": _f("float", None, "eq. (4) n (default: n)", rng=_rng(0, 64)),
+        "step_beta": _f("float", None, "eq. (5) beta (default: beta)", rng=POS),
+        "step_n": _f("float", None, "eq. (5) n (default: n)", rng=_rng(0, 64)),
+        "elbow_joint": _f("int", 1, "joint penalised when negative (authors kind)", static=True,
+                          rng=_rng(0, 63)),
+        "elbow_offset": _f("float", 10.0, "authors kind: penalty offset", rng=NONNEG),
+        "elbow_gain": _f("float", 0.1, "authors kind: penalty per degree", rng=NONNEG),
+        "goal_value": _f("float", 1.0, "discrete kind: reward at the goal"),
+        "step_value": _f("float", 0.0, "discrete kind: reward of an ordinary step"),
+        "fail_value": _f("float", -1.0, "discrete kind: reward of the step that hits the limit"),
+        "shaping": _f("bool", False, "add potential-based progress shaping gamma_s Phi(d') - Phi(d), "
+                      "Phi = -shaping_beta d^shaping_n (Ng et al. 1999)", static=True),
+        "shaping_beta": _f("float", 1.0, "shaping: scale of the potential", rng=POS),
+        "shaping_n": _f("float", 1.0, "shaping: exponent of the potential", rng=_rng(0, 64)),
+        "shaping_gamma": _f("float", None, "shaping: gamma_s (default: agent.gamma, policy-invariant)",
+                            rng=UNIT),
+    },
+    "agent": {
+        "learner": _f("str", "sarsa", "TD learner (dmarl_jax/agents/learners/)", static=True,
+                      choices=learners.NAMES),
+        "architecture": _f("str", "per_joint", "one agent per joint (paper) or one centralized agent "
+                           "over the product state and joint action (dmarl_jax/agents/architectures/)",
+                           static=True, choices=architectures.NAMES),
+        "tie_break": _f("str", "random", "equal maximal Q values: a random one (default) or the first "
+                        "action (MATLAB's max, authors' code)", static=True, choices=TIE_BREAKS),
+        "bootstrap_terminal": _f("bool", False, "the TD target at a reached goal adds gamma Q(s', a') "
+                                 "(authors' code); default: a termination does not bootstrap", static=True),
+        "alpha": _f("float", 0.3, "learning rate", rng=UNIT_OPEN0),
+        "alpha_decay": _f("float", 1.0, "alpha multiplied by this per episode", rng=UNIT_OPEN0),
+        "alpha_min": _f("float", 0.0, "floor of the alpha schedule", rng=UNIT),
+        "alpha_neg": _f("float", 0.03, "hysteretic: learning rate of negative TD errors", rng=UNIT_OPEN0),
+        "gamma": _f("float", 1.0, "discount", rng=UNIT),
+        "epsilon": _f("float", 0.01, "exploration probability", rng=UNIT),
+        "epsilon_decay": _f("float", 0.99, "epsilon multiplied by this per episode", rng=UNIT_OPEN0),
+        "epsilon_min": _f("float", 0.0, "floor of the epsilon schedule", rng=UNIT),
+        "q_init": _f("float", 0.0, "initial Q value"),
+        "lenient_k": _f("float", 2.0, "lenient: leniency 1 - exp(-k T(s, a))", rng=NONNEG),
+        "lenient_decay": _f("float", 0.995, "lenient: T(s, a) multiplied by this per update", rng=UNIT),
+        "lenient_t0": _f("float", 1.0, "lenient: initial temperature", rng=NONNEG),
+    },
+    "metrics": {
+        "definition": _f("str", "sustained_success", "headline episodes-to-convergence definition",
+                         static=True, choices=CONVERGENCE_DEFINITIONS),
+    },
+}
+
+SECTIONS = tuple(SCHEMA) + ("sweep",)
+
+# float32 limits: every float of a config becomes a float32 array (params).
+F32_MAX = float(np.finfo(np.float32).max)  # about 3.4e38
+F32_TINY = float(np.finfo(np.float32).tiny)  # smallest normal, about 1.2e-38
+
+
+def short(value, limit: int = 60) -> str:
+    """repr of a value, cut to ``limit`` characters (a 400-digit integer
+    should not fill the terminal)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def suggest(name, options) -> str:
+    """A did-you-mean hint for a misspelt name, or ''."""
+    close = difflib.get_close_matches(name, list(options), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def coerce(field: Field, value, where: str):
+    """``value`` as ``field`` wants it (type, float32 range, choices, range).
+
+    Raises:
+      ConfigError: one line starting with ``where``.
+    """
+    def fail(expect):
+        raise ConfigError(f"{where}: expected {expect}, got {short(value)}")
+
+    def number(x):
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            fail("a number")
+        try:
+            x = float(x)
+        except OverflowError:  # an integer beyond float64
+            fail(f"a number within float32's range (|x| <= {F32_MAX:.3g})")
+        if not math.isfinite(x):
+            fail("a finite number")
+        if abs(x) > F32_MAX:
+            fail(f"a number within float32's range (|x| <= {F32_MAX:.3g})")
+        if x != 0 and abs(x) < F32_TINY:
+            # XLA on CPU flushes float32 subnormals to zero.
+            fail(f"0 or a magnitude of at least {F32_TINY:.3g} (smaller values are 0 in float32)")
+        return x
+
+    k = field.kind
+    if value is None and field.default is None:
+        return None
+    if isinstance(value, (list, dict)) and k in ("int", "float", "bool", "str", "float_or_home"):
+        kind = {"int": "an integer", "float": "a number", "bool": "true or false",
+                "str": "a string", "float_or_home": 'a number or "home"'}[k]
+        fail(f"{kind} (one value; to try several, use a [sweep] grid)")
+    if k == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail("an integer")
+        v = value
+    elif k == "float":
+        v = number(value)
+    elif k == "bool":
+        if not isinstance(value, bool):
+            fail("true or false")
+        v = value
+    elif k == "str":
+        if not isinstance(value, str):
+            fail("a string")
+        v = value
+    elif k in ("floats", "floats_or_none"):
+        if isinstance(value, list):
+            if not value:
+                fail("a non-empty list of numbers")
+            v = [number(x) for x in value]
+        else:
+            v = number(value)
+    elif k == "float_or_home":
+        if isinstance(value, str) and value != "home":
+            fail('a number or "home"')
+        v = value if value == "home" else number(value)
+    else:  # pragma: no cover - schema bug
+        raise AssertionError(k)
+    if field.choices and v not in field.choices:
+        raise ConfigError(f"{where}: {v!r} is not allowed; allowed: {field.allowed}{suggest(str(v), field.choices)}")
+    if field.check is not None:
+        vals = v if isinstance(v, list) else [v]
+        for x in vals:
+            if isinstance(x, (int, float)) and not field.check(x):
+                raise ConfigError(f"{where}: {short(x)} is out of range; allowed: {field.allowed}")
+    return v
+
+
+def field_of(dotted: str, source: str = "config") -> Field:
+    """The schema Field of ``section.key``, with a did-you-mean error."""
+    if not isinstance(dotted, str) or dotted.count(".") != 1:
+        raise ConfigError(f"{source}: {dotted!r} must be written section.key, e.g. agent.alpha")
+    section, key = dotted.split(".")
+    if section not in SCHEMA:
+        raise ConfigError(f"{source}: unknown section [{section}]{suggest(section, SCHEMA)}; "
+                          f"allowed: {', '.join(SCHEMA)}")
+    if key not in SCHEMA[section]:
+        raise ConfigError(f"{source}: unknown key {section}.{key}{suggest(key, SCHEMA[section])}; "
+                          f"allowed: {', '.join(SCHEMA[section])}")
+    return SCHEMA[section][key]
+
+
+def defaults() -> dict:
+    """The full config with every default (a fresh dict)."""
+    return {s: {k: copy.deepcopy(f.default) for k, f in fields.items()} for s, fields in SCHEMA.items()}
+
+
+
+def coerce_sections(raw, source: str = "config") -> dict:
+    """Every section and key of a raw config (not [sweep]) coerced, over the
+    defaults; unknown sections and keys refused.
+
+    Raises:
+      ConfigError: one line naming ``source`` and the key.
+    """
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: a config must be a table of sections, got {type(raw).__name__}")
+    out = defaults()
+    for section, body in raw.items():
+        if section == "sweep":
+            continue
+        if section not in SCHEMA:
+            raise ConfigError(f"{source}: unknown section [{section}]{suggest(section, SECTIONS)}; "
+                              f"allowed: {', '.join(SECTIONS)}")
+        if not isinstance(body, dict):
+            raise ConfigError(f"{source}: [{section}] must be a table")
+        for key, value in body.items():
+            field = field_of(f"{section}.{key}", source)
+            out[section][key] = coerce(field, value, f"{source}: {section}.{key}")
+    return out

@@ -1,0 +1,251 @@
+"""The reaching task as a pure environment: reset and step, gymnax style.
+
+``reset`` and ``step`` are built from three pieces, which the training loop
+calls too: :meth:`ReachEnv.start` (an episode's first state), :meth:`ReachEnv.advance`
+(the joints after one action per joint) and :meth:`ReachEnv.evaluate` (what
+a state looks like to the agents: observation, reward, termination).
+:meth:`ReachEnv.autostep` is a step with a deferred automatic reset: where
+the previous step ended an episode, the call starts the next one instead
+(the actions are ignored), so one call costs one kinematics pass either way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from dmarl_jax.core import observations, rewards
+from dmarl_jax.core.kinematics import apply_joint_limits, position_single
+from dmarl_jax.core.robots import Robot
+
+GOAL_MODES = ("joints", "annulus")
+START_MODES = ("home", "continue")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvSpec:
+    """Static structure of the task: everything that fixes array shapes or
+    control flow. Hashable, so it can close over a compiled function.
+
+    Attributes:
+      n_joints: number of joints (one agent each).
+      n_actions: number of increments each agent chooses from.
+      n_bins: joint-angle bins per agent; 0 or 1 means goal index only.
+      angle_mode: ``relative`` or ``absolute`` joint feature for the bins.
+      goal_mode: ``joints`` (uniform joint configuration mapped through
+        forward kinematics: reachable by construction) or ``annulus``
+        (uniform radius and angle, as the authors' SCARA code).
+      first_quadrant: annulus goals get |x|, |y| (the authors' code).
+      start: ``home`` (every episode from the home pose, authors' code) or
+        ``continue`` (from where the last episode ended).
+      reward_kind: one of :data:`dmarl_jax.rewards.REWARD_KINDS`.
+      elbow_joint: joint index the ``authors`` reward penalises when < 0.
+      max_steps: step limit; reaching it truncates the episode.
+    """
+
+    n_joints: int
+    n_actions: int = 5
+    n_bins: int = 0
+    angle_mode: str = "relative"
+    goal_mode: str = "joints"
+    first_quadrant: bool = False
+    start: str = "home"
+    reward_kind: str = "continuous"
+    elbow_joint: int = 1
+    max_steps: int = 400
+
+    def __post_init__(self):
+        checks = (("angle_mode", observations.ANGLE_MODES), ("goal_mode", GOAL_MODES),
+                  ("start", START_MODES), ("reward_kind", rewards.REWARD_KINDS))
+        for field, allowed in checks:
+            if getattr(self, field) not in allowed:
+                raise ValueError(f"EnvSpec.{field} must be one of {allowed}, got {getattr(self, field)!r}")
+        for field in ("n_joints", "n_actions", "max_steps"):
+            if int(getattr(self, field)) < 1:
+                raise ValueError(f"EnvSpec.{field} must be >= 1, got {getattr(self, field)!r}")
+        if not 0 <= self.elbow_joint < self.n_joints:
+            raise ValueError(f"EnvSpec.elbow_joint must be in [0, {self.n_joints}), got {self.elbow_joint}")
+
+    @property
+    def n_states(self) -> int:
+        return observations.n_states(self.n_bins)
+
+    @property
+    def n_goal_uniforms(self) -> int:
+        """Uniform draws one goal needs."""
+        return self.n_joints if self.goal_mode == "joints" else 2
+
+
+class EnvParams(NamedTuple):
+    """Traced task parameters (any of them can be swept).
+
+    Attributes:
+      robot: the chain.
+      increments: [A] action multipliers shared by all joints.
+      step_size: [J] increment unit per joint: joint j's action k moves it by
+        increments[k] * step_size[j].
+      tolerance: success when the distance to the goal is <= tolerance.
+      dead_zone: half-width of the zero band of the goal reaching index.
+      goal_q_low, goal_q_high: [J] joint box sampled by ``joints`` goals.
+      goal_r_low, goal_r_high, goal_phi_low, goal_phi_high, goal_z: the
+        ``annulus`` goal distribution.
+      reward: reward parameters.
+    """
+
+    robot: Robot
+    increments: jnp.ndarray
+    step_size: jnp.ndarray
+    tolerance: jnp.ndarray
+    dead_zone: jnp.ndarray
+    goal_q_low: jnp.ndarray
+    goal_q_high: jnp.ndarray
+    goal_r_low: jnp.ndarray
+    goal_r_high: jnp.ndarray
+    goal_phi_low: jnp.ndarray
+    goal_phi_high: jnp.ndarray
+    goal_z: jnp.ndarray
+    reward: rewards.RewardParams
+
+
+class EnvState(NamedTuple):
+    """q: [J] joints; goal: [3]; t: int32 steps taken in this episode."""
+
+    q: jnp.ndarray
+    goal: jnp.ndarray
+    t: jnp.ndarray
+
+
+def distance(goal: jnp.ndarray, pos: jnp.ndarray) -> jnp.ndarray:
+    """Euclidean distance d of the end effector [3] to the goal [3]."""
+    return jnp.sqrt(jnp.sum(jnp.square(goal - pos)))
+
+
+def uniforms_from_bits(bits: jnp.ndarray) -> jnp.ndarray:
+    """Uniform float32 in [0, 1) from uint32 words (24 random bits each)."""
+    return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
+
+
+class Evaluation(NamedTuple):
+    """What the agents see of a state (:meth:`ReachEnv.evaluate`).
+
+    obs: [J] int32 per-agent state indices; pos: [3] end-effector position;
+    distance: its distance to the goal; reward: the reward of arriving in
+    this state; terminated: the goal is reached (SARSA must not bootstrap);
+    truncated: the step limit is hit first (SARSA bootstraps).
+    """
+
+    obs: jnp.ndarray
+    pos: jnp.ndarray
+    distance: jnp.ndarray
+    reward: jnp.ndarray
+    terminated: jnp.ndarray
+    truncated: jnp.ndarray
+
+
+class ReachEnv:
+    """Reach a random, reachable goal with the end effector.
+
+    The dynamics are deterministic; the only randomness is the goal, drawn
+    by :meth:`reset` from its key (the training loop draws its goals from its
+    own counter-based words and passes them to :meth:`start` and
+    :meth:`autostep`).
+    """
+
+    def __init__(self, spec: EnvSpec):
+        self.spec = spec
+
+    # -- goals -------------------------------------------------------------
+    def sample_goal(self, u: jnp.ndarray, params: EnvParams) -> jnp.ndarray:
+        """[3] goal from ``spec.n_goal_uniforms`` uniforms in [0, 1)."""
+        if self.spec.goal_mode == "joints":
+            q = params.goal_q_low + u * (params.goal_q_high - params.goal_q_low)
+            return position_single(params.robot, q)
+        r = params.goal_r_low + u[0] * (params.goal_r_high - params.goal_r_low)
+        phi = params.goal_phi_low + u[1] * (params.goal_phi_high - params.goal_phi_low)
+        x, y = r * jnp.cos(phi), r * jnp.sin(phi)
+        if self.spec.first_quadrant:
+            x, y = jnp.abs(x), jnp.abs(y)
+        return jnp.stack([x, y, params.goal_z])
+
+    # -- the pieces of reset and step ----------------------------------------
+    def start(self, goal: jnp.ndarray, params: EnvParams, q_last=None) -> EnvState:
+        """An episode's first state: the goal, t = 0, and the home pose (or,
+        in ``continue`` mode, ``q_last``, where the last episode ended)."""
+        q = params.robot.home if (self.spec.start == "home" or q_last is None) else q_last
+        return EnvState(q=q, goal=goal, t=jnp.zeros((), jnp.int32))
+
+    def move(self, q: jnp.ndarray, actions: jnp.ndarray, params: EnvParams) -> jnp.ndarray:
+        """[J] joints after one increment per joint, limits applied."""
+        inc = params.increments[actions] * params.step_size
+        return apply_joint_limits(params.robot, q + inc)
+
+    def advance(self, state: EnvState, actions: jnp.ndarray, params: EnvParams) -> EnvState:
+        """The state after one action per joint ([J] int32 indices into
+        ``params.increments``), one step later."""
+        return EnvState(q=self.move(state.q, actions, params), goal=state.goal, t=state.t + 1)
+
+    def evaluate(self, state: EnvState, params: EnvParams) -> Evaluation:
+        """Observation, reward and episode end of arriving in ``state``
+        (after ``state.t`` steps of its episode): one kinematics pass."""
+        pos = position_single(params.robot, state.q)
+        dist = distance(state.goal, pos)
+        reached = dist <= params.tolerance
+        q_elbow = state.q[self.spec.elbow_joint]
+        if self.spec.reward_kind == "authors":
+            reached = reached & (q_elbow >= 0)
+        truncated = (state.t >= self.spec.max_steps) & ~reached
+        r = rewards.reward(self.spec.reward_kind, dist, reached, truncated, q_elbow, params.reward)
+        obs = observations.observe(params.robot, state.q, pos, state.goal, params.dead_zone,
+                                   self.spec.n_bins, self.spec.angle_mode)
+        return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached,
+                          truncated=truncated)
+
+    # -- gymnax-style API ----------------------------------------------------
+    def reset(self, key, params: EnvParams, state: EnvState | None = None):
+        """Returns (obs [J], state) of a new episode with a goal drawn from
+        ``key``. ``state`` (optional) is the finished episode's, from which
+        ``continue`` mode starts."""
+        u = jax.random.uniform(key, (self.spec.n_goal_uniforms,), jnp.float32)
+        new = self.start(self.sample_goal(u, params), params, None if state is None else state.q)
+        return self.evaluate(new, params).obs, new
+
+    def step(self, key, state: EnvState, actions: jnp.ndarray, params: EnvParams):
+        """One step with one action per joint; does not reset by itself.
+
+        Returns:
+          (obs [J], state, reward, terminated, truncated, info) where info has
+          the end-effector ``pos`` and the ``distance`` to the goal. After
+          terminated or truncated, call :meth:`reset` (passing this state for
+          ``continue`` mode), or use :meth:`autostep`. ``key`` is unused (the
+          dynamics are deterministic); it keeps the gymnax signature.
+        """
+        del key
+        new = self.advance(state, actions, params)
+        ev = self.evaluate(new, params)
+        return ev.obs, new, ev.reward, ev.terminated, ev.truncated, _info(ev)
+
+    def autostep(self, state: EnvState, actions: jnp.ndarray, params: EnvParams, reset,
+                 goal: jnp.ndarray):
+        """:meth:`step`, or where ``reset`` is True the start of a new
+        episode towards ``goal`` (the actions are then ignored, and the new
+        episode's first observation comes back with no reward, terminated
+        and truncated False). The training loop's iteration: a reset is
+        deferred to the call after the step that ended an episode, so each
+        call evaluates one state.
+
+        Returns:
+          (obs [J], state, reward, terminated, truncated, info) as :meth:`step`.
+        """
+        stepped = self.advance(state, actions, params)
+        started = self.start(goal, params, state.q)
+        new = jax.tree.map(lambda a, b: jnp.where(reset, a, b), started, stepped)
+        ev = self.evaluate(new, params)
+        return (ev.obs, new, jnp.where(reset, 0.0, ev.reward), ev.terminated & ~reset,
+                ev.truncated & ~reset, _info(ev))
+
+
+def _info(ev: Evaluation) -> dict:
+    return {"pos": ev.pos, "distance": ev.distance}

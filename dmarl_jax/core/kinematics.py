@@ -1,0 +1,131 @@
+"""Forward kinematics of DH chains and joint-limit handling."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from dmarl_jax.core.robots import Robot
+
+
+def _over_leading_axes(fn, robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    """Applies ``fn(robot, q[J])`` to q [..., J] by flattening and vmapping, so
+    per-joint robot fields [J] never broadcast implicitly against a batch."""
+    q = jnp.asarray(q, jnp.float32)
+    lead = q.shape[:-1]
+    flat = q.reshape((-1, q.shape[-1]))
+    out = jax.vmap(fn, in_axes=(None, 0))(robot, flat)
+    return out.reshape(lead + out.shape[1:])
+
+
+def _joint_values(robot: Robot, q: jnp.ndarray):
+    """Per-joint (theta_i, d_i) after adding the joint variables q [J]."""
+    theta = robot.theta + jnp.where(robot.prismatic, 0.0, q)
+    d = robot.d + jnp.where(robot.prismatic, q, 0.0)
+    return theta, d
+
+
+def dh_transform(theta, d, a, alpha) -> jnp.ndarray:
+    r"""One standard DH link transform, broadcast over leading axes.
+
+    .. math:: A = R_z(\theta) T_z(d) T_x(a) R_x(\alpha)
+
+    Returns:
+      [..., 4, 4] homogeneous transform T_{i-1,i}.
+    """
+    ct, st = jnp.cos(theta), jnp.sin(theta)
+    ca, sa = jnp.cos(alpha), jnp.sin(alpha)
+    shape = jnp.broadcast_shapes(jnp.shape(theta), jnp.shape(d), jnp.shape(a), jnp.shape(alpha))
+    ct, st, ca, sa, d, a = (jnp.broadcast_to(x, shape) for x in (ct, st, ca, sa, d, a))
+    zero, one = jnp.zeros(shape, ct.dtype), jnp.ones(shape, ct.dtype)
+    rows = [
+        [ct, -st * ca, st * sa, a * ct],
+        [st, ct * ca, -ct * sa, a * st],
+        [zero, sa, ca, d],
+        [zero, zero, zero, one],
+    ]
+    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def _link_transforms_single(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    theta, d = _joint_values(robot, q)
+    A = dh_transform(theta, d, robot.a, robot.alpha)  # [J, 4, 4]
+    frames = [A[0]]
+    for i in range(1, robot.n_joints):
+        frames.append(frames[-1] @ A[i])
+    return jnp.stack(frames, axis=0)
+
+
+def link_transforms(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    """All frames T_0_i for i = 1..J.
+
+    Args:
+      robot: the chain.
+      q: [..., J] joint variables.
+
+    Returns:
+      [..., J, 4, 4], entry i the transform of frame i+1 in the base frame.
+    """
+    return _over_leading_axes(_link_transforms_single, robot, q)
+
+
+def forward_kinematics(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    r"""End-effector transform T_0_J = A_1 A_2 ... A_J (standard DH).
+
+    Args:
+      robot: the chain (fields [J]).
+      q: [..., J] joint variables (rad for revolute joints).
+
+    Returns:
+      [..., 4, 4] transform of the last frame in the base frame.
+    """
+    return _over_leading_axes(lambda r, x: _link_transforms_single(r, x)[-1], robot, q)
+
+
+def end_effector_position(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    """[..., 3] end-effector position; see :func:`position_single`."""
+    return _over_leading_axes(position_single, robot, q)
+
+
+def position_single(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    """Position column of :func:`forward_kinematics`, computed without the
+    unused last row and with a 3x3 rotation chain (the training hot path).
+
+    Args:
+      robot: the chain.
+      q: [J] joint variables of one configuration.
+
+    Returns:
+      [3] end-effector position in the base frame.
+    """
+    theta, d = _joint_values(robot, q)
+    ct, st = jnp.cos(theta), jnp.sin(theta)
+    ca, sa = jnp.cos(robot.alpha), jnp.sin(robot.alpha)
+    R = None
+    p = None
+    for i in range(robot.n_joints):
+        c, s = ct[..., i], st[..., i]
+        # Columns of R_i = Rz(theta) Rx(alpha) and its offset p_i.
+        Ri = ((c, -s * ca[i], s * sa[i]),
+              (s, c * ca[i], -c * sa[i]),
+              (0.0, sa[i], ca[i]))
+        pi = (robot.a[i] * c, robot.a[i] * s, d[..., i])
+        if R is None:
+            R, p = Ri, pi
+            continue
+        p = tuple(p[r] + R[r][0] * pi[0] + R[r][1] * pi[1] + R[r][2] * pi[2] for r in range(3))
+        if i + 1 < robot.n_joints:
+            R = tuple(tuple(R[r][0] * Ri[0][k] + R[r][1] * Ri[1][k] + R[r][2] * Ri[2][k]
+                            for k in range(3)) for r in range(3))
+    return jnp.stack([jnp.asarray(x, jnp.float32) for x in p])
+
+
+def wrap_angle(x: jnp.ndarray) -> jnp.ndarray:
+    """Maps angles into [-pi, pi)."""
+    return jnp.mod(x + jnp.pi, 2 * jnp.pi) - jnp.pi
+
+
+def apply_joint_limits(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    """Wraps continuous revolute joints into [-pi, pi); clips all others to
+    [lower, upper]."""
+    return jnp.where(robot.wrap, wrap_angle(q), jnp.clip(q, robot.lower, robot.upper))

@@ -1,0 +1,74 @@
+"""Per-agent observations: the goal reaching index and the joint-angle bin."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from dmarl_jax.core.kinematics import wrap_angle
+from dmarl_jax.core.robots import Robot
+
+ANGLE_MODES = ("relative", "absolute")
+N_GOAL_INDICES = 27  # sign of the Cartesian error on x, y, z: 3 x 3 x 3
+
+
+def goal_index(pos: jnp.ndarray, goal: jnp.ndarray, dead_zone) -> jnp.ndarray:
+    """The goal reaching index shared by all agents.
+
+    Each axis k contributes c_k = 0, 1, 2 for goal_k - pos_k below -dead_zone,
+    within [-dead_zone, dead_zone], or above dead_zone; the index is
+    9 c_x + 3 c_y + c_z in [0, 27). The authors' code uses dead_zone = 0.
+
+    Args:
+      pos: [3] end-effector position.
+      goal: [3] goal position.
+      dead_zone: scalar half-width of the zero band.
+
+    Returns:
+      int32 scalar.
+    """
+    err = goal - pos
+    c = jnp.where(err > dead_zone, 2, jnp.where(err < -dead_zone, 0, 1)).astype(jnp.int32)
+    return c[0] * 9 + c[1] * 3 + c[2]
+
+
+def joint_features(robot: Robot, q: jnp.ndarray, angle_mode: str) -> jnp.ndarray:
+    """The per-agent joint variable that is binned.
+
+    ``relative``: q_i itself (the angle relative to the previous link).
+    ``absolute``: for revolute joints the cumulative sum of the revolute
+    angles up to joint i, wrapped to [-pi, pi) (the link's orientation in the
+    base frame for a planar chain); prismatic joints keep q_i.
+    """
+    if angle_mode == "relative":
+        return jnp.where(robot.prismatic, q, wrap_angle(q))
+    if angle_mode == "absolute":
+        cum = jnp.cumsum(jnp.where(robot.prismatic, 0.0, q))
+        return jnp.where(robot.prismatic, q, wrap_angle(cum))
+    raise ValueError(f"angle_mode must be one of {ANGLE_MODES}, got {angle_mode!r}")
+
+
+def joint_bins(robot: Robot, q: jnp.ndarray, n_bins: int, angle_mode: str) -> jnp.ndarray:
+    """[J] int32 bin of each agent's joint feature, n_bins equal bins over
+    [-pi, pi) for revolute joints and over [lower, upper] for prismatic ones."""
+    if n_bins <= 1:
+        return jnp.zeros(q.shape, jnp.int32)
+    x = joint_features(robot, q, angle_mode)
+    lo = jnp.where(robot.prismatic, robot.lower, -jnp.pi)
+    hi = jnp.where(robot.prismatic, robot.upper, jnp.pi)
+    frac = (x - lo) / jnp.maximum(hi - lo, 1e-12)
+    return jnp.clip(jnp.floor(frac * n_bins), 0, n_bins - 1).astype(jnp.int32)
+
+
+def observe(robot: Robot, q, pos, goal, dead_zone, n_bins: int, angle_mode: str) -> jnp.ndarray:
+    """[J] int32 state index of each agent: goal_index * n_bins + bin_i.
+
+    With n_bins <= 1 every agent sees the goal index only (the authors' code);
+    otherwise also its own joint bin (the paper's text).
+    """
+    g = goal_index(pos, goal, dead_zone)
+    return g * max(n_bins, 1) + joint_bins(robot, q, n_bins, angle_mode)
+
+
+def n_states(n_bins: int) -> int:
+    """Number of states of one agent's table."""
+    return N_GOAL_INDICES * max(n_bins, 1)

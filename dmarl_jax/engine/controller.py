@@ -1,0 +1,191 @@
+"""A trained controller: the Q tables of one restart and the config that
+defines their task, trained through the engine, saved and loaded as npz,
+and sent to goals with the greedy rollouts of :mod:`dmarl_jax.train.greedy`.
+
+Works for every learner and architecture that training accepts: the tables
+are read through the config's architecture value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import jax
+import jax.numpy as jnp
+
+from dmarl_jax import config as C
+from dmarl_jax.engine.execute import ExperimentResult, run_experiment
+from dmarl_jax.engine.plan import setting_configs
+from dmarl_jax.train import greedy
+from dmarl_jax.train.greedy import Reach
+from dmarl_jax.train.spec import TrainSpec
+
+FORMAT = "dmarl_jax.controller/1"
+
+
+class ControllerFileError(ValueError):
+    """A file is not a controller saved by :meth:`Controller.save` (one line)."""
+
+
+@dataclasses.dataclass
+class Controller:
+    """Trained Q tables and the config that defines their task.
+
+    Attributes:
+      cfg: the validated config (one setting).
+      q_tables: [N, S, A] float32, the shape of the config's architecture.
+      info: how it was obtained (restart index, training statistics).
+    """
+
+    cfg: dict
+    q_tables: np.ndarray
+    info: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def spec(self) -> TrainSpec:
+        return C.train_spec(self.cfg)
+
+    @property
+    def params(self):
+        """The task's traced :class:`dmarl_jax.core.env.EnvParams`."""
+        return C.params(self.cfg).env
+
+    def save(self, path) -> Path:
+        """Writes an npz: the tables, the config as TOML text and ``info``
+        (numbers and strings only, so loading needs no pickle)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        info = {f"info.{k}": np.asarray(v) for k, v in self.info.items()}
+        with open(path, "wb") as f:
+            np.savez_compressed(f, format=np.asarray(FORMAT), config=np.asarray(C.dumps(self.cfg)),
+                                q_tables=np.asarray(self.q_tables, np.float32), **info)
+        return path
+
+    @classmethod
+    def load(cls, path) -> "Controller":
+        """Reads what :meth:`save` wrote; the config is validated again.
+
+        Raises:
+          ControllerFileError: the file is not a controller file.
+          OSError: it cannot be read.
+        """
+        what = (f"{path} is not a dmarl_jax controller file (one is written by "
+                f"python -m dmarl_jax.control --config FILE --save FILE.npz, or Controller.save)")
+        try:
+            # Our own file object: np.load leaks the one it opens when the
+            # file is not a zip.
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
+                if "format" not in z.files or str(z["format"]) != FORMAT:
+                    raise ControllerFileError(f"{what}: it has no {FORMAT!r} format entry")
+                text = str(z["config"])
+                q = np.asarray(z["q_tables"], np.float32)
+                info = {k[5:]: z[k].item() for k in z.files if k.startswith("info.")}
+        except ControllerFileError:
+            raise
+        except (ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:
+            raise ControllerFileError(f"{what} ({type(err).__name__})") from None
+        cfg = C.validate(tomllib.loads(text), f"{path}:config")
+        want = C.train_spec(cfg).table_shape
+        if q.shape != want:
+            raise ControllerFileError(f"{path}: q_tables has shape {q.shape}, the config needs {want}")
+        return cls(cfg=cfg, q_tables=q, info=info)
+
+    def evaluate(self, goals, q_start=None, tie_break: str = "first", key=None,
+                 record: bool = False) -> Reach:
+        """Sends the controller to every goal independently (vmapped), each
+        from ``q_start`` [N, J] (default: the home pose, as training with
+        ``env.start = "home"``). Returns :class:`Reach` [N], numpy arrays."""
+        goals = jnp.asarray(goals, jnp.float32)
+        n = goals.shape[0]
+        if q_start is None:
+            q_start = jnp.broadcast_to(self.params.robot.home, (n, self.spec.env.n_joints))
+        fn = greedy.rollouts(self.spec, tie_break, record, chained=False)
+        out = fn(jnp.asarray(self.q_tables), self.params, goals, jnp.asarray(q_start, jnp.float32),
+                 _keys(key, n))
+        return Reach(*(np.asarray(x) for x in out))
+
+    def follow(self, goals, q0=None, tie_break: str = "first", key=None, record: bool = True) -> Reach:
+        """Sends the controller to the goals one after another, each episode
+        starting where the last one ended: the arm as a real-time controller
+        (and the paper's Figs. 8 and 10, four consecutive goals). Returns
+        :class:`Reach` [N], numpy arrays."""
+        goals = jnp.asarray(goals, jnp.float32)
+        q0 = self.params.robot.home if q0 is None else jnp.asarray(q0, jnp.float32)
+        fn = greedy.rollouts(self.spec, tie_break, record, chained=True)
+        out = fn(jnp.asarray(self.q_tables), self.params, goals, q0, _keys(key, goals.shape[0]))
+        return Reach(*(np.asarray(x) for x in out))
+
+
+def _keys(key, n):
+    return jax.random.split(jax.random.key(0) if key is None else key, n)
+
+
+def evaluate_tables(cfg: dict, q_tables, goals, chained: bool = False, tie_break: str = "first",
+                    key=None) -> Reach:
+    """Every restart's greedy policy on the same goals, in one vmapped call:
+    how good the controllers of a training run are, not only the one kept.
+
+    Args:
+      cfg: the config the tables were trained with (one setting).
+      q_tables: [R, N, S, A].
+      goals: [G, 3].
+      chained: each goal from where the last ended instead of from home.
+
+    Returns:
+      :class:`Reach` with leading axes [R, G] (no paths), numpy arrays.
+    """
+    spec, params = C.train_spec(cfg), C.params(cfg).env
+    goals = jnp.asarray(goals, jnp.float32)
+    n = goals.shape[0]
+    home = params.robot.home
+    q0 = home if chained else jnp.broadcast_to(home, (n, spec.env.n_joints))
+    fn = greedy.rollouts(spec, tie_break, False, chained=chained, over_tables=True)
+    out = fn(jnp.asarray(q_tables, jnp.float32), params, goals, q0, _keys(key, n))
+    return Reach(*(np.asarray(x) for x in out))
+
+
+def select_restart(success: np.ndarray, steps: np.ndarray, last: int = 10) -> int:
+    """The restart that did best at the end of training: the highest success
+    rate over the last ``last`` episodes, then the fewest mean steps there,
+    then the lowest index. Chosen from training data only, so the goals it
+    is tested on afterwards say something fresh.
+
+    Args:
+      success, steps: [R, K].
+    """
+    s = np.asarray(success, bool)[:, -last:]
+    st = np.asarray(steps, np.float64)[:, -last:]
+    rate = s.mean(axis=1)
+    mean_steps = st.mean(axis=1)
+    order = np.lexsort((np.arange(len(rate)), mean_steps, -rate))
+    return int(order[0])
+
+
+def train(cfg: dict) -> tuple[Controller, ExperimentResult]:
+    """Trains the config's restarts (one batched program) and returns the
+    controller of :func:`select_restart`, with the whole experiment.
+
+    Raises:
+      ValueError: the config has a [sweep] with more than one setting.
+    """
+    _, configs = setting_configs(cfg)
+    if len(configs) != 1:
+        raise ValueError(f"a controller needs one setting; this config's sweep has {len(configs)} "
+                         "(remove [sweep] or fix its values with --set)")
+    one = {k: v for k, v in configs[0].items() if k != "sweep"}
+    res = run_experiment(one, trace_episodes=(), return_q=True)
+    succ, steps = res.arrays["success"][0], res.arrays["steps"][0]
+    r = select_restart(succ, steps)
+    info = {"restart": r, "restarts": int(succ.shape[0]), "episodes": int(succ.shape[1]),
+            "train_final_success": float(succ[r, -10:].mean()),
+            "train_seconds": res.compile_s + res.run_s}
+    return Controller(cfg=one, q_tables=res.arrays["q_tables"][0, r], info=info), res
+
+
+def sample_goals(cfg: dict, key, n: int) -> jnp.ndarray:
+    """[n, 3] goals from the config's goal distribution."""
+    return greedy.sample_goals(C.train_spec(cfg), C.params(cfg).env, key, n)

@@ -1,0 +1,185 @@
+"""Episodes to convergence under named definitions, and their statistics.
+
+The paper does not define "the point at which convergence is achieved", and
+the number depends on the definition (docs/convergence.md), so several are
+offered.
+Every one returns, per run, the index of the first converged episode, or -1
+when the run never converged; a run that never learned (a flat curve at the
+step limit) is never converged under any of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from dmarl_jax.config.schema import CONVERGENCE_DEFINITIONS
+
+NEVER = -1
+
+
+def _first_true(mask: np.ndarray) -> np.ndarray:
+    """Index of the first True along the last axis, NEVER where none."""
+    idx = np.argmax(mask, axis=-1)
+    return np.where(np.any(mask, axis=-1), idx, NEVER)
+
+
+def _suffix_all(mask: np.ndarray) -> np.ndarray:
+    """out[..., t] = all(mask[..., t:])."""
+    return np.flip(np.logical_and.accumulate(np.flip(mask, -1), axis=-1), -1)
+
+
+def _window_sums(x: np.ndarray, w: int) -> np.ndarray:
+    """[..., K - w + 1] sums of x over windows of length w."""
+    cs = np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(x, axis=-1)], axis=-1)
+    return cs[..., w:] - cs[..., :-w]
+
+
+def _first_success_from(success: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """First successful episode at or after ``start`` (NEVER stays NEVER)."""
+    K = success.shape[-1]
+    ep = np.arange(K)
+    ok = success & (ep >= np.where(start < 0, K, start)[..., None])
+    return np.where(start < 0, NEVER, _first_true(ok))
+
+
+def sustained_success(success, steps=None, window: int = 10, min_rate: float = 0.9):
+    """Default. The first episode e (itself a success) from which every
+    window of ``window`` consecutive episodes has a success rate of at least
+    ``min_rate``, up to the end of the run. Windows shrink to K when K is
+    shorter. Appending successes never makes convergence later.
+    """
+    success = np.asarray(success, bool)
+    w = min(window, success.shape[-1])
+    need = np.ceil(min_rate * w - 1e-9)
+    passing = _window_sums(success.astype(np.int32), w) >= need
+    start = _first_true(_suffix_all(passing))
+    return _first_success_from(success, start)
+
+
+def success_thereafter(success, steps=None, min_tail: int = 5):
+    """The first episode from which every episode succeeds, with at least
+    ``min_tail`` episodes left (min(min_tail, K) for short runs)."""
+    success = np.asarray(success, bool)
+    K = success.shape[-1]
+    e = _first_true(_suffix_all(success))
+    return np.where((e >= 0) & (K - e >= min(min_tail, K)), e, NEVER)
+
+
+def first_streak(success, steps=None, streak: int = 3):
+    """The first episode that starts ``streak`` consecutive successes. The
+    most lenient definition: a run may fail often afterwards."""
+    success = np.asarray(success, bool)
+    k = min(streak, success.shape[-1])
+    return _first_true(_window_sums(success.astype(np.int32), k) == k)
+
+
+def steps_plateau(success, steps, window: int = 10, factor: float = 1.25, min_rate: float = 0.5):
+    """The first episode from which the ``window``-episode moving average of
+    steps stays at or below ``factor`` times the median steps of the last
+    ``window`` episodes. A run whose last
+    window succeeds less than ``min_rate`` of the time never converges."""
+    success = np.asarray(success, bool)
+    steps = np.asarray(steps, np.float64)
+    w = min(window, steps.shape[-1])
+    ma = _window_sums(steps, w) / w
+    final_median = np.median(steps[..., -w:], axis=-1, keepdims=True)
+    ok = _suffix_all(ma <= factor * final_median)
+    start = _first_true(ok)
+    learned = np.mean(success[..., -w:], axis=-1) >= min_rate
+    return np.where(learned, start, NEVER)
+
+
+@dataclasses.dataclass(frozen=True)
+class Definition:
+    name: str
+    fn: Callable
+    text: str
+
+
+DEFINITIONS = {
+    d.name: d
+    for d in (
+        Definition("sustained_success", sustained_success,
+                   "first success from which every 10-episode window has >= 90% successes"),
+        Definition("success_thereafter", success_thereafter,
+                   "first episode from which every episode succeeds (>= 5 left)"),
+        Definition("first_streak", first_streak, "first of 3 consecutive successes"),
+        Definition("steps_plateau", steps_plateau,
+                   "10-episode mean steps stays <= 1.25 x final median; final success >= 50%"),
+    )
+}
+DEFAULT_DEFINITION = "sustained_success"
+# The config schema lists the definitions a config may name: these.
+if (tuple(DEFINITIONS), DEFAULT_DEFINITION) != (CONVERGENCE_DEFINITIONS, CONVERGENCE_DEFINITIONS[0]):
+    raise ImportError(f"metrics defines {tuple(DEFINITIONS)}, the config schema lists {CONVERGENCE_DEFINITIONS}")
+
+
+def episodes_to_convergence(success, steps, definition: str = DEFAULT_DEFINITION) -> np.ndarray:
+    """[...] first converged episode (0-based) per run, NEVER (-1) if none.
+
+    Args:
+      success: [..., K] bool.
+      steps: [..., K] steps per episode.
+      definition: a key of :data:`DEFINITIONS`.
+    """
+    if definition not in DEFINITIONS:
+        raise ValueError(f"definition must be one of {tuple(DEFINITIONS)}, got {definition!r}")
+    return DEFINITIONS[definition].fn(np.asarray(success), np.asarray(steps))
+
+
+def bootstrap_ci(x: np.ndarray, n_boot: int = 2000, level: float = 0.95, seed: int = 0):
+    """Percentile bootstrap CI of the mean of x (1-D); (nan, nan) if empty."""
+    x = np.asarray(x, np.float64)
+    if x.size == 0:
+        return (float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, x.size, size=(n_boot, x.size))].mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(lo), float(hi)
+
+
+def summarize(success, steps, definition: str = DEFAULT_DEFINITION, last: int = 10,
+              n_boot: int = 2000, seed: int = 0) -> dict:
+    """Statistics of one setting's R runs.
+
+    Args:
+      success, steps: [R, K].
+
+    Returns:
+      dict with ``mean``, ``median``, ``best``, ``worst`` and the bootstrap 95%
+      CI (``ci_low``, ``ci_high``) of episodes to convergence over the runs
+      that converged; ``converged`` (fraction of runs); ``mean_censored``
+      (never-converged runs counted as K: a lower bound on the true mean);
+      ``success_rate`` over all episodes and ``final_success_rate`` over the
+      last ``last``; ``final_steps``, mean steps of the successful episodes
+      among the last ``last``. Episodes to convergence is the 0-based index
+      of the first converged episode: the number of episodes run before it.
+    """
+    success = np.asarray(success, bool)
+    steps = np.asarray(steps)
+    R, K = success.shape
+    e = episodes_to_convergence(success, steps, definition)
+    conv = e[e >= 0]
+    nan = float("nan")
+    lo, hi = bootstrap_ci(conv, n_boot=n_boot, seed=seed)
+    tail_s = success[:, -last:]
+    tail_steps = steps[:, -last:]
+    final_steps = float(tail_steps[tail_s].mean()) if tail_s.any() else nan
+    return {
+        "definition": definition,
+        "runs": R,
+        "converged": float(conv.size / R),
+        "mean": float(conv.mean()) if conv.size else nan,
+        "median": float(np.median(conv)) if conv.size else nan,
+        "best": int(conv.min()) if conv.size else -1,
+        "worst": int(conv.max()) if conv.size else -1,
+        "ci_low": lo,
+        "ci_high": hi,
+        "mean_censored": float(np.where(e >= 0, e, K).mean()),
+        "success_rate": float(success.mean()),
+        "final_success_rate": float(tail_s.mean()),
+        "final_steps": final_steps,
+    }

@@ -1,0 +1,93 @@
+"""Config files and changes: the shipped configs load and round-trip,
+files that cannot be read are refused in one line, ``--set`` values are
+checked with every setting."""
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from dmarl_jax import config as C
+from dmarl_jax.sweep import builtin_config_path as builtin
+
+CONFIGS = sorted((Path(__file__).resolve().parents[2] / "configs").glob("*.toml"))
+
+
+def test_configs_folder_is_the_shipped_one():
+    names = {p.name for p in CONFIGS}
+    assert {"paper_planar.toml", "paper_scara.toml", "smoke.toml"} <= names
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
+def test_shipped_configs_validate_and_round_trip(path):
+    cfg = C.load(path)
+    again = C.validate(tomllib.loads(C.dumps(cfg)))
+    assert again == cfg
+    for _, c in zip(range(3), [cfg]):
+        C.train_spec(c)
+        C.params(c)
+
+
+def test_missing_and_invalid_files(tmp_path):
+    with pytest.raises(C.ConfigError, match="no such config file"):
+        C.load(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[agent\nalpha = ")
+    with pytest.raises(C.ConfigError, match="not valid TOML"):
+        C.load(bad)
+
+
+def test_set_value_and_parse_value():
+    cfg = C.validate({})
+    assert C.set_value(cfg, "agent.alpha", C.parse_value("0.5"))["agent"]["alpha"] == 0.5
+    assert C.set_value(cfg, "robot.name", C.parse_value("scara"))["robot"]["name"] == "scara"
+    assert cfg["agent"]["alpha"] == 0.3  # the original is untouched
+    with pytest.raises(C.ConfigError, match="section.key"):
+        C.set_value(cfg, "alpha", 0.5)
+
+
+def test_set_value_checks_keys_values_and_every_setting():
+    cfg = C.validate(tomllib.loads(builtin("smoke.toml").read_text()))
+    with pytest.raises(C.ConfigError, match=r"^--set agent\.alpah: unknown key agent\.alpah \(did you mean 'alpha'\?\)"):
+        C.set_value(cfg, "agent.alpah", 0.1, source="--set agent.alpah")
+    with pytest.raises(C.ConfigError, match="unknown section"):
+        C.set_value(cfg, "agnet.alpha", 0.1)
+    with pytest.raises(C.ConfigError, match="expected a finite number"):
+        C.set_value(cfg, "agent.q_init", C.parse_value("nan"))
+    with pytest.raises(C.ConfigError, match="expected an integer"):
+        C.set_value(cfg, "env.max_steps", C.parse_value("1e3"))
+    # A key the sweep does not vary changes every setting: each is checked.
+    short = C.validate({"experiment": {"episodes": 5}, "env": {"max_steps": 20},
+                        "sweep": {"grid": {"reward.n": [1.0, 30.0]}}})
+    with pytest.raises(C.ConfigError, match=r"sweep setting 1 \(reward.n=30.0\): Q values could reach"):
+        C.set_value(short, "env.max_steps", 4000)
+    # Setting a swept key leaves the (already checked) settings as they are.
+    assert C.set_value(cfg, "agent.alpha", 0.9)["sweep"] == cfg["sweep"]
+
+
+def test_with_overrides_applies_all_keys_before_validating():
+    cfg = C.validate({"actions": {"step": [0.1, 0.1, 0.1]}})
+    out = C.with_overrides(cfg, {"robot.name": "scara", "actions.step": [0.1, 0.1, 0.1, 0.2]})
+    assert out["robot"]["name"] == "scara" and out["actions"]["step"][-1] == 0.2
+    with pytest.raises(C.ConfigError, match="actions.step has 3 entries"):
+        C.with_overrides(cfg, {"robot.name": "scara"})
+
+
+def test_unreadable_and_non_utf8_files(tmp_path):
+    with pytest.raises(C.ConfigError, match="no such config file"):
+        C.load(tmp_path)  # a folder
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe[agent]\n")
+    with pytest.raises(C.ConfigError, match=r"bin\.toml: not valid TOML"):
+        C.load(binary)
+    nan = tmp_path / "nan.toml"
+    nan.write_text("[agent]\nalpha = nan\n")
+    with pytest.raises(C.ConfigError, match=r"nan\.toml: agent\.alpha: expected a finite number"):
+        C.load(nan)
+    multi = tmp_path / "multi.toml"
+    multi.write_text('[agent]\nalpha = """\n0.3\n"""\n')
+    with pytest.raises(C.ConfigError) as err:
+        C.load(multi)
+    assert "\n" not in str(err.value)
+
+

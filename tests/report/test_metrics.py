@@ -1,0 +1,81 @@
+"""Convergence definitions on hand-made learning curves, and statistics."""
+
+import numpy as np
+import pytest
+
+from dmarl_jax.report import metrics as M
+
+K = 30
+
+
+def curve(pattern):
+    return np.array([c == "1" for c in pattern])
+
+
+@pytest.mark.parametrize("name", list(M.DEFINITIONS))
+def test_never_learning_never_converges(name):
+    success = np.zeros((4, K), bool)
+    steps = np.full((4, K), 400)  # a flat curve at the step limit
+    assert (M.episodes_to_convergence(success, steps, name) == M.NEVER).all()
+
+
+@pytest.mark.parametrize("name", ["sustained_success", "success_thereafter", "first_streak"])
+def test_success_from_the_first_episode_converges_at_zero(name):
+    success = np.ones((1, K), bool)
+    steps = np.random.default_rng(0).integers(5, 300, size=(1, K))
+    assert M.episodes_to_convergence(success, steps, name).tolist() == [0]
+
+
+def test_hand_made_curves():
+    #                       0         1         2
+    #                       012345678901234567890123456789
+    s = curve("000100111011111111111111111111")
+    assert M.first_streak(s) == 6
+    assert M.success_thereafter(s) == 10
+    # Windows of 10 need 9 successes: the window 5..14 has 8 (misses 5 and
+    # 9), the window 6..15 has 9, and every later one more; 6 is a success.
+    assert M.sustained_success(s) == 6
+    late_fail = curve("111111111111111111111111110000")
+    assert M.success_thereafter(late_fail) == M.NEVER
+    assert M.sustained_success(late_fail) == M.NEVER
+    assert M.first_streak(late_fail) == 0
+
+
+def test_steps_plateau():
+    steps = np.array([400] * 10 + [30] * 20)
+    success = steps < 400
+    assert M.steps_plateau(success, steps) == 10
+    assert M.steps_plateau(np.zeros(30, bool), np.full(30, 400)) == M.NEVER
+
+
+def test_batched_over_leading_axes():
+    s = np.stack([curve("000100111011111111111111111111"), np.ones(K, bool)])
+    s = np.stack([s, s[::-1]])
+    got = M.sustained_success(s)
+    assert got.shape == (2, 2) and got.tolist() == [[6, 0], [0, 6]]
+
+
+def test_summarize_counts_never_converged_apart():
+    success = np.stack([np.ones(K, bool), curve("0" * 10 + "1" * 20), np.zeros(K, bool)])
+    steps = np.where(success, 20, 400)
+    s = M.summarize(success, steps, "success_thereafter")
+    assert s["converged"] == pytest.approx(2 / 3)
+    assert s["mean"] == pytest.approx(5.0) and s["median"] == pytest.approx(5.0)
+    assert s["best"] == 0 and s["worst"] == 10
+    assert s["mean_censored"] == pytest.approx((0 + 10 + K) / 3)
+    assert s["ci_low"] <= s["mean"] <= s["ci_high"]
+    assert s["final_success_rate"] == pytest.approx(2 / 3)
+    assert s["final_steps"] == pytest.approx(20.0)
+
+
+def test_bootstrap_ci_is_deterministic_and_sane():
+    x = np.random.default_rng(1).normal(10, 2, size=200)
+    lo, hi = M.bootstrap_ci(x)
+    assert (lo, hi) == M.bootstrap_ci(x)
+    assert lo < x.mean() < hi and hi - lo < 1.0
+    assert all(np.isnan(M.bootstrap_ci(np.array([]))))
+
+
+def test_unknown_definition():
+    with pytest.raises(ValueError, match="definition must be one of"):
+        M.episodes_to_convergence(np.ones(3, bool), np.ones(3), "fastest")
