@@ -234,11 +234,16 @@ def main(argv=None) -> int:
     try:
         old_meta = store.read_json(out / "meta.json") or {}
         if manifest is not None and old_meta.get("complete") is True:
-            res, _ = execute.execute(p, chunks)  # every chunk is there: assembles only
-            log(f"{out} is complete; nothing to compute")
-            tables.print_table(res)
-            print(f"results in {out}")
-            return 0
+            try:
+                store.load(out)
+            except store.ResultsError as err:  # a damaged final file: rewrite them all
+                log(f"{err}; rewriting the final files")
+            else:
+                res, _ = execute.execute(p, chunks)  # every chunk is there: assembles only
+                log(f"{out} is complete; nothing to compute")
+                tables.print_table(res)
+                print(f"results in {out}")
+                return 0
         sessions = old_meta.get("sessions", [])
         # Recorded now, so that a session that is killed still shows up.
         sessions.append({"started": started, "state": "running", "command": argv})

@@ -1,11 +1,16 @@
-"""An independent plain-NumPy MA-SARSA run, to check ``dmarl_jax.train``.
+"""An independent plain-NumPy training run, to check ``dmarl_jax.train``.
 
-The reference is written from the paper's MA-SARSA pseudo-code (Fig. 4) and
-the config schema, not from the library's functions: it builds its own DH
-tables, multiplies 4x4 DH matrices for the forward kinematics, and runs one
-Python loop over episodes and steps. Only the random words come from the
-library (:func:`dmarl_jax.train.draw_words`), so that both programs see the
-same randomness; :class:`LibraryWords` is the one place JAX is used.
+The reference is written from the paper's MA-SARSA pseudo-code (Fig. 4), the
+learners' papers and the config schema, not from the library's functions:
+it builds its own DH tables, multiplies 4x4 DH matrices for the forward
+kinematics, and runs one Python loop over episodes, steps and agents, for
+every learner (SARSA, Q-learning, expected SARSA, hysteretic SARSA and
+Q-learning, lenient), both architectures (per joint, centralized), both
+tie-breaks, bootstrapping at the goal or not, every reward kind and
+potential-based shaping. It uses no JAX: the random words come from the
+NumPy Threefry of ``bench/peers/common.py`` (the benchmark peers' own,
+checked against the library's by tests/test_peers.py), so that both
+programs see the same randomness.
 
 Everything the library keeps in float32 is float32 here too. XLA's float32
 sin/cos/exp/log differ from NumPy's in the last ulps, so continuous outputs
@@ -15,24 +20,27 @@ threshold (a sign of the goal error, the tolerance, a Q-value tie).
 
 Draws: the goal of episode e comes from draw ``GOAL_DRAW + e`` (its
 uniforms); the library's loop iterations use draws 0, 1, 2, ... in order,
-one per iteration, and an iteration either starts an episode (its J words
-choose the first actions) or takes a step (its J words choose a' at s').
+one per iteration, and an iteration either starts an episode (its words
+choose the first actions) or takes a step (its words choose a' at s', and a
+lenient learner's next words are its uniforms).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from bench.peers.common import GOAL_DRAW, PLANAR_3LINK_LENGTHS, SCARA_LINK_LENGTHS  # noqa: E402
+from bench.peers.common import draw_words as _peer_words  # noqa: E402
 
 F32 = np.float32
 PI = F32(np.pi)
 TWO_PI = F32(2.0 * np.pi)
-
-# Paper Table 1 and Table 2.
-PLANAR_3LINK_LENGTHS = (8.625, 8.625, 6.125)
-SCARA_LINK_LENGTHS = (20.0, 20.0)
 
 
 def f32(x) -> np.ndarray:
@@ -242,6 +250,10 @@ class RewardCfg:
     goal_value: np.float32
     step_value: np.float32
     fail_value: np.float32
+    shaping: bool
+    shaping_beta: np.float32
+    shaping_n: np.float32
+    shaping_gamma: np.float32
 
 
 def reward_from_config(cfg: dict) -> RewardCfg:
@@ -254,6 +266,9 @@ def reward_from_config(cfg: dict) -> RewardCfg:
         step_eps=F32(rw["epsilon"]), elbow_offset=F32(rw["elbow_offset"]),
         elbow_gain=F32(rw["elbow_gain"]), goal_value=F32(rw["goal_value"]),
         step_value=F32(rw["step_value"]), fail_value=F32(rw["fail_value"]),
+        shaping=bool(rw["shaping"]), shaping_beta=F32(rw["shaping_beta"]), shaping_n=F32(rw["shaping_n"]),
+        # Unset: the agent's gamma (Ng et al.'s policy-invariant shaping).
+        shaping_gamma=F32(cfg["agent"]["gamma"] if rw["shaping_gamma"] is None else rw["shaping_gamma"]),
     )
 
 
@@ -282,6 +297,19 @@ def reward(p: RewardCfg, d, reached: bool, truncated: bool, q_elbow) -> np.float
     return F32(punish * penalty)
 
 
+def potential(p: RewardCfg, d) -> np.float32:
+    """Phi(d) = -beta_Phi d^n_Phi (direct power: the test configs stay far
+    below the library's saturation)."""
+    return F32(-F32(p.shaping_beta * np.power(F32(d), p.shaping_n)))
+
+
+def shaping_term(p: RewardCfg, d_prev, d, reached: bool) -> np.float32:
+    """F = gamma_s Phi(d') - Phi(d), with Phi = 0 at a reached goal
+    (Ng, Harada and Russell 1999)."""
+    phi_next = F32(0) if reached else potential(p, d)
+    return F32(F32(p.shaping_gamma * phi_next) - potential(p, d_prev))
+
+
 # -- agents ----------------------------------------------------------------------
 
 def schedule(init, decay, floor, episode: int) -> np.float32:
@@ -290,31 +318,83 @@ def schedule(init, decay, floor, episode: int) -> np.float32:
     return max(v, F32(floor))
 
 
-def epsilon_greedy(row: np.ndarray, eps: np.float32, word: int,
+def uniform(word) -> np.float32:
+    """A uniform in [0, 1) from a word's 24 high bits."""
+    return F32(F32(int(word) >> 8) * F32(2.0 ** -24))
+
+
+def explores(word, eps, notes: "Notes | None") -> bool:
+    """The exploration test: the word's high 16 bits / 2^16 < eps."""
+    hi = F32(int(word) >> 16) * F32(1.0 / 65536.0)
+    if notes is not None:
+        notes.margin("explore", abs(float(hi) - float(eps)))
+        notes.count("explored", hi < eps)
+    return bool(hi < eps)
+
+
+def tied_maxima(row: np.ndarray, tie_break: str, notes: "Notes | None", exact_q: bool) -> list[int]:
+    """The maximal entries of a row, noting the margin to the next value."""
+    best = max(row)
+    ties = [a for a in range(len(row)) if row[a] == best]
+    others = [float(best) - float(v) for v in row if v != best]
+    if notes is not None:
+        notes.count("informed_greedy", bool(others))
+        notes.count("tie_to_first", tie_break == "first" and len(ties) > 1)
+        if others and not exact_q:
+            notes.margin("tie", min(others) / max(abs(float(best)), 1.0))
+    return ties
+
+
+def epsilon_greedy(row: np.ndarray, eps: np.float32, word: int, tie_break: str = "random",
                    notes: Notes | None = None, exact_q: bool = False) -> int:
     """Explore when the high 16 bits / 2^16 < eps; the low 16 bits pick, by
-    multiply-shift, the random action or which of the tied greedy actions.
+    multiply-shift, the random action or which of the tied greedy actions
+    (the first of them with ``tie_break == "first"``).
 
     ``exact_q``: the Q values carry no transcendental rounding, so near-ties
     are decided alike in both programs and are not noted.
     """
-    word = int(word)
-    hi = F32(word >> 16) * F32(1.0 / 65536.0)
-    lo = word & 0xFFFF
-    n_actions = len(row)
-    if notes is not None:
-        notes.margin("explore", abs(float(hi) - float(eps)))
-        notes.count("explored", hi < eps)
-    if hi < eps:
-        return (lo * n_actions) >> 16
+    lo = int(word) & 0xFFFF
+    if explores(word, eps, notes):
+        return (lo * len(row)) >> 16
+    ties = tied_maxima(row, tie_break, notes, exact_q)
+    return ties[0] if tie_break == "first" else ties[(lo * len(ties)) >> 16]
+
+
+def joint_epsilon_greedy(row: np.ndarray, eps: np.float32, words, J: int, A: int, tie_break: str,
+                         notes: Notes | None = None, exact_q: bool = False) -> int:
+    """The centralized agent's joint action from J + 1 words: word 0's high
+    bits decide exploration; an exploring joint action takes each joint's
+    digit from word j's low 16 bits; a greedy one picks among the tied
+    maxima with word J's 24 high bits (or takes the first)."""
+    if explores(words[0], eps, notes):
+        return sum((((int(words[j]) & 0xFFFF) * A) >> 16) * A ** j for j in range(J))
+    ties = tied_maxima(row, tie_break, notes, exact_q)
+    if tie_break == "first":
+        return ties[0]
+    return ties[min(int(F32(uniform(words[J]) * F32(len(ties)))), len(ties) - 1)]
+
+
+def greedy_probabilities(row: np.ndarray, eps: np.float32, tie_break: str) -> np.ndarray:
+    """pi(a) = eps / A + (1 - eps) g(a), g uniform over the maximal entries
+    (random ties) or on the first of them, in float32."""
+    A = len(row)
     best = max(row)
-    ties = [a for a in range(n_actions) if row[a] == best]
-    others = [float(best) - float(v) for v in row if v != best]
-    if notes is not None:
-        notes.count("informed_greedy", bool(others))
-        if others and not exact_q:
-            notes.margin("tie", min(others) / max(abs(float(best)), 1.0))
-    return ties[(lo * len(ties)) >> 16]
+    ties = np.asarray([v == best for v in row], F32)
+    if tie_break == "first":
+        g = np.zeros(A, F32)
+        g[int(np.argmax(ties))] = 1
+    else:
+        g = (ties / F32(ties.sum())).astype(F32)
+    return (F32(eps / F32(A)) + F32(F32(1) - eps) * g).astype(F32)
+
+
+LOG2_E = F32(1.4426950408889634)
+
+
+def leniency(temperature, k) -> np.float32:
+    """l = 1 - e^{-k T}, as 1 - 2^{-k T log2 e} in float32."""
+    return F32(F32(1) - np.exp2(F32(F32(-F32(k) * F32(temperature)) * LOG2_E)))
 
 
 # -- a run -----------------------------------------------------------------------
@@ -327,25 +407,27 @@ class ReferenceResult:
     Attributes:
       steps, success, returns, final_distance, start_distance: [K].
       total_steps: steps over the run.
-      q_tables: [J, S, A] final tables.
+      q_tables: [N, S, A] final tables (N = J per-joint, 1 centralized).
       goals: [K, 3] each episode's goal.
       trajectories: K arrays [T_e + 1, J]: joints at the start and after
         each step.
-      actions: K int arrays [T_e, J]: the joint actions taken.
+      actions: K int arrays [T_e, J]: the per-joint increments taken.
       margins: the smallest distance of any discrete decision of the run to
         its threshold, for the decisions whose inputs carry transcendental
         rounding: ``goal_index`` (| |error| - dead_zone |), ``tolerance``
         (|distance - tolerance|), ``explore`` (|u - epsilon|, epsilon being
-        a float32 power) and ``tie`` (greedy gap to the next Q value,
-        relative to max(|Q|, 1); not noted where the Q values are exact).
-        Where every margin is far above float32 ulps, the library must take
-        the same decisions.
+        a float32 power), ``tie`` (greedy gap to the next Q value, relative
+        to max(|Q|, 1); not noted where the Q values are exact) and
+        ``leniency`` (|u - l|). Where every margin is far above float32
+        ulps, the library must take the same decisions.
       events: counts of branches a test may want to see taken:
-        ``explored`` (epsilon-greedy draws that explored),
-        ``informed_greedy`` (greedy draws from a row not all tied), ``limited``
-        (steps where a joint wrapped or was clipped), ``elbow_blocked``
-        (steps within tolerance that did not end the episode because the
-        elbow was negative, authors reward).
+        ``explored``, ``informed_greedy`` (greedy draws from a row not all
+        tied), ``tie_to_first`` (a first-action tie-break among several
+        maxima), ``limited`` (a joint wrapped or was clipped),
+        ``elbow_blocked`` (within tolerance, but the elbow was negative),
+        ``negative_rate`` (a hysteretic alpha_neg update), ``forgiven`` and
+        ``applied_negative`` (lenient), ``goal_bootstrap`` (a goal
+        transition that bootstrapped), ``shaped`` (a shaping term added).
     """
 
     steps: np.ndarray
@@ -362,35 +444,27 @@ class ReferenceResult:
     events: dict
 
 
-class LibraryWords:
-    """``words_fn(key, index, n_words)``: the library's random words of draw
-    ``index`` as a NumPy uint32 array, through one jitted
-    :func:`dmarl_jax.train.draw_words` per word count (an eager call costs
-    far more than the rest of a reference step)."""
-
-    def __init__(self):
-        import jax  # noqa: PLC0415 (JAX only for the random words)
-        from dmarl_jax.train import draw_words  # noqa: PLC0415
-
-        self._draw = jax.jit(draw_words, static_argnums=2)
-
-    def __call__(self, key, index: int, n_words: int) -> np.ndarray:
-        return np.asarray(self._draw(key, np.uint32(index), int(n_words)), dtype=np.uint32)
+def numpy_words(key_data, index: int, n_words: int) -> np.ndarray:
+    """Draw ``index`` of a run with key data [2] (uint32), in NumPy."""
+    return _peer_words(np.asarray(key_data, np.uint32)[None], int(index), int(n_words))[0]
 
 
-def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
-    """One MA-SARSA (or Q-learning / hysteretic) run of K episodes.
+EVENTS = ("explored", "informed_greedy", "tie_to_first", "limited", "elbow_blocked", "negative_rate",
+          "forgiven", "applied_negative", "goal_bootstrap", "shaped")
+MAX_TARGET = ("q_learning", "hysteretic_q", "lenient")
+
+
+def run_reference(cfg: dict, key_data) -> ReferenceResult:
+    """One training run of K episodes.
 
     Args:
       cfg: a validated config (``dmarl_jax.config.validate``).
-      key: the run's key, passed through to ``words_fn`` only.
-      words_fn: ``(key, index, n_words) -> uint32 [n_words]``; defaults to
-        the library's draws (:class:`LibraryWords`).
+      key_data: the run's key as two uint32 words
+        (``jax.random.key_data(key)``).
 
     Returns:
       the run's :class:`ReferenceResult`.
     """
-    words_fn = LibraryWords() if words_fn is None else words_fn
     robot = robot_from_config(cfg)
     J = robot.n_joints
     env, obs_cfg, ag = cfg["env"], cfg["observation"], cfg["agent"]
@@ -398,25 +472,31 @@ def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
     A = len(increments)
     step = f32(np.broadcast_to(f32(cfg["actions"]["step"]), (J,)))
     n_bins, angle_mode = obs_cfg["joint_bins"], obs_cfg["angle"]
+    nb = max(n_bins, 1)
     dead_zone = F32(obs_cfg["dead_zone"])
     tolerance = F32(env["tolerance"])
     max_steps, K = env["max_steps"], cfg["experiment"]["episodes"]
-    learner = ag["learner"]
+    learner, tie_break = ag["learner"], ag["tie_break"]
+    central = ag["architecture"] == "centralized"
     elbow = cfg["reward"]["elbow_joint"]
     rew = reward_from_config(cfg)
     authors = rew.kind == "authors"
     gamma, alpha_neg = F32(ag["gamma"]), F32(ag["alpha_neg"])
-    S = n_states(n_bins)
+    lenient_k, lenient_decay = F32(ag["lenient_k"]), F32(ag["lenient_decay"])
+    # Tables: J agents over 27 nb states and A actions, or one agent over
+    # 27 nb^J product states and A^J joint actions.
+    N, S, AA = (1, 27 * nb ** J, A ** J) if central else (J, n_states(n_bins), A)
+    W = J + 1 if central else J  # words of a selection
+    n_words = W + (N if learner == "lenient" else 0)
 
     goal_mode = env["goal"]
     n_goal_u = J if goal_mode == "joints" else 2
-    n_words = J
     g_lo = robot.lower if env["goal_q_low"] is None else f32(np.broadcast_to(f32(env["goal_q_low"]), (J,)))
     g_hi = robot.upper if env["goal_q_high"] is None else f32(np.broadcast_to(f32(env["goal_q_high"]), (J,)))
     goal_z = end_effector(robot, robot.home)[2] if env["goal_z"] == "home" else F32(env["goal_z"])
 
     def sample_goal(words) -> np.ndarray:
-        u = f32([F32(int(w) >> 8) * F32(2.0 ** -24) for w in words])
+        u = f32([uniform(w) for w in words])
         if goal_mode == "joints":
             return end_effector(robot, f32(g_lo + u * f32(g_hi - g_lo)))
         r = F32(F32(env["goal_r_low"]) + u[0] * F32(F32(env["goal_r_high"]) - F32(env["goal_r_low"])))
@@ -428,19 +508,42 @@ def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
         return f32([x, y, goal_z])
 
     notes = Notes()
-    for name in ("explored", "informed_greedy", "limited", "elbow_blocked"):
+    for name in EVENTS:
         notes.count(name, False)
-    # Discrete rewards with a constant alpha give Q values built from the
-    # same float32 adds and multiplies in both programs.
-    exact_q = rew.kind == "discrete" and ag["alpha_decay"] == 1.0
+    # Discrete rewards with a constant alpha, no shaping and a plain target
+    # give Q values built from the same float32 adds and multiplies in both
+    # programs.
+    exact_q = (rew.kind == "discrete" and ag["alpha_decay"] == 1.0 and not rew.shaping
+               and learner != "expected_sarsa")
+
+    def states(per_joint: list[int]) -> list[int]:
+        """Each table's state: the agent's own, or the product state (the
+        goal index once, then every joint's bin as a base-nb digit)."""
+        if not central:
+            return per_joint
+        g = per_joint[0] // nb
+        return [g * nb ** J + sum((per_joint[j] % nb) * nb ** j for j in range(J))]
+
+    def joint_actions(a: list[int]) -> list[int]:
+        return [(a[0] // A ** j) % A for j in range(J)] if central else list(a)
 
     def select(Q, s, eps, words) -> list[int]:
-        return [epsilon_greedy(Q[j, s[j]], eps, words[j], notes, exact_q) for j in range(J)]
+        if central:
+            return [joint_epsilon_greedy(Q[0, s[0]], eps, words[:W], J, A, tie_break, notes, exact_q)]
+        return [epsilon_greedy(Q[j, s[j]], eps, words[j], tie_break, notes, exact_q) for j in range(J)]
+
+    def target(row, a_next, eps) -> np.float32:
+        if learner in MAX_TARGET:
+            return max(row)
+        if learner == "expected_sarsa":
+            return F32(np.sum(greedy_probabilities(row, eps, tie_break) * row, dtype=F32))
+        return row[a_next]
 
     def eps_of(e):
         return schedule(ag["epsilon"], ag["epsilon_decay"], ag["epsilon_min"], e)
 
-    Q = np.full((J, S, A), F32(ag["q_init"]), F32)
+    Q = np.full((N, S, AA), F32(ag["q_init"]), F32)
+    T = np.full((N, S, AA), F32(ag["lenient_t0"]), F32)  # lenient temperatures
     out_steps = np.zeros(K, np.int32)
     out_success = np.zeros(K, bool)
     out_returns = np.zeros(K, F32)
@@ -449,30 +552,30 @@ def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
     goals = np.zeros((K, 3), F32)
     trajectories, actions = [], []
 
-    from dmarl_jax.train import GOAL_DRAW  # noqa: PLC0415 (a constant, not logic)
-
     n = 0  # the library's iteration counter: one draw per iteration
     q = robot.home.copy()
     for e in range(K):
-        goal = sample_goal(words_fn(key, GOAL_DRAW + e, n_goal_u))
+        goal = sample_goal(numpy_words(key_data, GOAL_DRAW + e, n_goal_u))
         if env["start"] == "home":
             q = robot.home.copy()
         # Initialise s; choose a from s with the policy derived from Q.
-        w = words_fn(key, n, n_words)
+        w = numpy_words(key_data, n, n_words)
         n += 1
         pos = end_effector(robot, q)
-        out_start[e], goals[e] = distance(goal, pos), goal
-        s = observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes)
-        a = select(Q, s, eps_of(e), w[:J])
-        alpha = schedule(ag["alpha"], ag["alpha_decay"], ag["alpha_min"], e)
+        d_prev = distance(goal, pos)
+        out_start[e], goals[e] = d_prev, goal
+        s = states(observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes))
         eps = eps_of(e)
+        a = select(Q, s, eps, w)
+        alpha = schedule(ag["alpha"], ag["alpha_decay"], ag["alpha_min"], e)
         ret, t = F32(0), 0
         traj, acts = [q.copy()], []
         while True:
-            w = words_fn(key, n, n_words)
+            w = numpy_words(key_data, n, n_words)
             n += 1
             # Take action a, observe r, s'.
-            q_free = f32(q + f32(increments[a] * step))
+            ja = joint_actions(a)
+            q_free = f32(q + f32(increments[ja] * step))
             q = limit_joints(robot, q_free)
             # Wrapping an angle already in range moves it by rounding only.
             notes.count("limited", np.max(np.abs(q - q_free)) > 1e-3)
@@ -484,22 +587,40 @@ def run_reference(cfg: dict, key, words_fn=None) -> ReferenceResult:
             notes.count("elbow_blocked", dist <= tolerance and not reached)
             truncated = t >= max_steps and not reached
             r = reward(rew, dist, reached, truncated, q[elbow])
-            s2 = observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes)
+            if rew.shaping:
+                r = F32(r + shaping_term(rew, d_prev, dist, reached))
+                notes.count("shaped")
+            d_prev = dist
+            s2 = states(observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes))
             # Choose a' from s' with the policy derived from Q (before the update).
-            a2 = select(Q, s2, eps, w[:J])
-            for j in range(J):
-                # No bootstrap at termination; truncation is not terminal.
-                if learner == "q_learning":
-                    boot = max(Q[j, s2[j]])
+            a2 = select(Q, s2, eps, w)
+            for i in range(N):
+                # No bootstrap at termination (unless bootstrap_terminal);
+                # truncation is not terminal.
+                disc = F32(0) if (reached and not ag["bootstrap_terminal"]) else gamma
+                notes.count("goal_bootstrap", reached and ag["bootstrap_terminal"])
+                boot = target(Q[i, s2[i]], a2[i], eps)
+                delta = F32(F32(r + F32(disc * boot)) - Q[i, s[i], a[i]])
+                if learner in ("hysteretic", "hysteretic_q"):
+                    rate = alpha_neg if delta < 0 else alpha
+                    notes.count("negative_rate", delta < 0)
+                    inc = F32(rate * delta)
+                elif learner == "lenient":
+                    u = uniform(w[W + i])
+                    l = leniency(T[i, s[i], a[i]], lenient_k)
+                    if delta < 0:
+                        notes.margin("leniency", abs(float(u) - float(l)))
+                    apply = delta >= 0 or u >= l
+                    notes.count("forgiven", not apply)
+                    notes.count("applied_negative", apply and delta < 0)
+                    inc = F32(alpha * delta) if apply else F32(0)
+                    T[i, s[i], a[i]] = F32(T[i, s[i], a[i]] * lenient_decay)
                 else:
-                    boot = Q[j, s2[j], a2[j]]
-                disc = F32(0) if reached else gamma
-                delta = F32(F32(r + F32(disc * boot)) - Q[j, s[j], a[j]])
-                rate = alpha_neg if (learner == "hysteretic" and delta < 0) else alpha
-                Q[j, s[j], a[j]] = F32(Q[j, s[j], a[j]] + F32(rate * delta))
+                    inc = F32(alpha * delta)
+                Q[i, s[i], a[i]] = F32(Q[i, s[i], a[i]] + inc)
             ret = F32(ret + r)
             traj.append(q.copy())
-            acts.append(list(a))
+            acts.append(ja)
             if reached or truncated:
                 break
             s, a = s2, a2

@@ -80,34 +80,50 @@ def wait_for_chunks(proc, folder: Path, n: int, timeout: float = 120.0):
         time.sleep(0.005)
 
 
+def communicate(proc, timeout):
+    """proc's (stdout, stderr); a process still running when ``timeout``
+    expires is killed (and reaped) before the test fails."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+
+
 @pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume(tmp_path):
+    """The kill moments come from a seed, printed (and named in any failure);
+    DMARL_FAULT_SEED=<seed> replays the same choices."""
     want_arrays, want_csv = expected()
     folder = tmp_path / "sweep"
-    seed = int.from_bytes(os.urandom(4), "little")
+    seed = int(os.environ.get("DMARL_FAULT_SEED") or int.from_bytes(os.urandom(4), "little"))
+    print(f"DMARL_FAULT_SEED={seed}")
     rng = random.Random(seed)
     kills = []
     # Three kills: one at a random moment of start-up (often before the
     # manifest exists), two at random moments while chunks are being saved.
     for k in range(3):
         proc = launch(folder)
-        if k == 0:
-            time.sleep(rng.uniform(0.3, 3.0))
-        else:
-            wait_for_chunks(proc, folder, n_chunks(folder) + rng.randint(1, 3))
-            time.sleep(rng.uniform(0.0, 0.15))
-        proc.send_signal(signal.SIGKILL)
-        proc.communicate(timeout=60)
+        try:
+            if k == 0:
+                time.sleep(rng.uniform(0.3, 3.0))
+            else:
+                wait_for_chunks(proc, folder, n_chunks(folder) + rng.randint(1, 3))
+                time.sleep(rng.uniform(0.0, 0.15))
+        finally:
+            proc.send_signal(signal.SIGKILL)
+            communicate(proc, 60)
         kills.append((n_chunks(folder), results.is_complete(folder)))
         check_folder(folder, want_arrays, want_csv)
     proc = launch(folder)
-    _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 0, f"kills (chunks on disk, complete) {kills}, seed {seed}: {err}"
-    assert check_folder(folder, want_arrays, want_csv), f"kills {kills}, seed {seed}"
+    _, err = communicate(proc, 300)
+    assert proc.returncode == 0, f"kills (chunks on disk, complete) {kills}, DMARL_FAULT_SEED={seed}: {err}"
+    assert check_folder(folder, want_arrays, want_csv), f"kills {kills}, DMARL_FAULT_SEED={seed}"
     meta = results.load(folder)["meta"]
     assert meta["complete"] is True and meta["sessions"][-1]["state"] == "finished"
     assert not list(folder.rglob("*.tmp"))
-    print("kills (chunks on disk, complete):", kills, "seed", seed)
+    print("kills (chunks on disk, complete):", kills, f"DMARL_FAULT_SEED={seed}")
 
 
 def test_a_crash_while_writing_the_final_files_leaves_the_folder_incomplete(tmp_path, monkeypatch, capsys):

@@ -305,3 +305,61 @@ def test_grid_expansion_counts_match():
     # grid.count is what the size checks use without expanding.
     cfg = C.validate({"sweep": {"grid": {"agent.alpha": [0.1, 0.2, 0.3], "reward.n": [1.0, 2.0]}}})
     assert grid.count(cfg) == len(grid.expand(cfg)) == 6
+
+
+# -- invariants of the learners, whatever the code's layout ----------------------------
+
+def _runs(cfg, n=4, seed=9, **kw):
+    from builders import batch, build  # noqa: PLC0415
+    from dmarl_jax.train import make_train_batch  # noqa: PLC0415
+
+    spec, p = build(cfg, return_q=True, **kw)
+    keys, pb = batch(p, n, seed=seed)
+    return jax.tree.map(np.asarray, jax.jit(make_train_batch(spec))(keys, pb))
+
+
+def _tiny(over):
+    from builders import tiny  # noqa: PLC0415
+
+    return tiny({"experiment.episodes": 5, "env.max_steps": 30, "observation.joint_bins": 2, **over})
+
+
+def test_hysteretic_q_with_equal_rates_is_q_learning_bit_for_bit():
+    a = _runs(_tiny({"agent.learner": "hysteretic_q", "agent.alpha": 0.3, "agent.alpha_neg": 0.3}))
+    b = _runs(_tiny({"agent.learner": "q_learning", "agent.alpha": 0.3}))
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert a.success.any() and not a.success.all()
+
+
+def test_shaping_with_gamma_s_1_changes_a_return_by_the_potential_difference():
+    """With epsilon = 1 the actions do not depend on Q, so shaping leaves the
+    trajectory alone; with gamma_s = 1 its terms telescope over an episode to
+    Phi(d_T) - Phi(d_0), with Phi(d_T) = 0 at a reached goal."""
+    over = {"agent.epsilon": 1.0, "agent.epsilon_decay": 1.0, "env.tolerance": 4.0}
+    plain = _runs(_tiny(over))
+    shaped = _runs(_tiny({**over, "reward.shaping": True, "reward.shaping_gamma": 1.0,
+                          "reward.shaping_beta": 0.5, "reward.shaping_n": 1.5}))
+    np.testing.assert_array_equal(plain.steps, shaped.steps)
+    np.testing.assert_array_equal(plain.final_distance, shaped.final_distance)
+    phi = lambda d: -0.5 * np.asarray(d, np.float64) ** 1.5
+    want = np.where(plain.success, 0.0, phi(plain.final_distance)) - phi(plain.start_distance)
+    # Up to the float32 rounding of the two returns' sums (one ulp of the
+    # running sum per step).
+    slack = 4 * np.finfo(np.float32).eps * plain.steps * (np.abs(plain.returns) + np.abs(shaped.returns) + 1)
+    assert np.all(np.abs((shaped.returns.astype(np.float64) - plain.returns) - want) <= slack)
+    assert plain.success.any() and not plain.success.all()
+
+
+def test_centralized_on_one_joint_learns_exactly_like_per_joint():
+    """One joint: the product state is the joint's own state and the joint
+    action its action; the exploration draw is word 0 in both. The random
+    tie-break reads another word in each architecture, so it is the first
+    action here."""
+    over = {"robot.name": "planar_chain", "robot.n_links": 1, "agent.tie_break": "first",
+            "env.tolerance": 4.0, "actions.step": 0.3}
+    a = _runs(_tiny({**over, "agent.architecture": "centralized"}))
+    b = _runs(_tiny(over))
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+    assert a.q_tables.shape == b.q_tables.shape == (4, 1, 54, 5)

@@ -25,7 +25,7 @@ import numpy_reference as ref
 
 # Margins above these are far beyond the float32 rounding of the positions
 # (~1e-6 at a reach of 40) and of epsilon or Q (relative ~1e-6).
-MIN_MARGINS = {"goal_index": 1e-4, "tolerance": 1e-4, "explore": 1e-5, "tie": 1e-5}
+MIN_MARGINS = {"goal_index": 1e-4, "tolerance": 1e-4, "explore": 1e-5, "tie": 1e-5, "leniency": 1e-5}
 
 CASES = {
     # Paper arm, link-orientation bins, eq. (4)/(5), decaying epsilon and
@@ -69,13 +69,58 @@ CASES = {
          "agent": {"learner": "hysteretic", "alpha": 0.4, "alpha_neg": 0.05,
                    "epsilon": 0.1, "q_init": 1.0}},
         (0, 2), ("explored", "informed_greedy", "limited")),
+    # Expected SARSA with the first-action tie-break (MATLAB's max).
+    "planar_expected_sarsa_first_ties": (
+        {"experiment": {"episodes": 6}, "env": {"max_steps": 30, "tolerance": 2.0},
+         "observation": {"joint_bins": 2, "angle": "absolute"}, "actions": {"step": 0.3},
+         "agent": {"learner": "expected_sarsa", "tie_break": "first", "epsilon": 0.2, "epsilon_decay": 0.9,
+                   "gamma": 0.9}},
+        (0, 1), ("explored", "informed_greedy", "tie_to_first")),
+    # Hysteretic Q-learning: the max target, alpha_neg for negative errors.
+    "planar_hysteretic_q": (
+        {"experiment": {"episodes": 6}, "env": {"max_steps": 30, "tolerance": 2.0},
+         "observation": {"joint_bins": 2, "angle": "relative"}, "actions": {"step": 0.3},
+         "agent": {"learner": "hysteretic_q", "alpha": 0.4, "alpha_neg": 0.05, "epsilon": 0.15,
+                   "gamma": 0.9}},
+        (0, 1), ("explored", "informed_greedy", "negative_rate")),
+    # Lenient learner with partial leniency (k T from 1 down), cooling fast.
+    "planar_lenient_partial": (
+        {"experiment": {"episodes": 6}, "env": {"max_steps": 30, "tolerance": 2.0},
+         "observation": {"joint_bins": 2, "angle": "absolute"}, "actions": {"step": 0.3},
+         "agent": {"learner": "lenient", "lenient_t0": 0.5, "lenient_k": 2.0, "lenient_decay": 0.8,
+                   "epsilon": 0.15, "gamma": 0.9, "q_init": 1.0}},
+        (0, 1), ("explored", "informed_greedy", "forgiven", "applied_negative")),
+    # One centralized table over the product state and the joint action.
+    "planar_centralized_sarsa": (
+        {"experiment": {"episodes": 6}, "env": {"max_steps": 30, "tolerance": 2.0},
+         "observation": {"joint_bins": 2, "angle": "absolute"},
+         "actions": {"step": 0.3, "increments": [-1.0, 0.0, 1.0]},
+         "agent": {"architecture": "centralized", "epsilon": 0.3, "gamma": 0.9}},
+        (0, 1), ("explored", "informed_greedy")),
+    # The SCARA centralized, the authors' reward and bootstrap at the goal,
+    # shaping with gamma_s unlike gamma, Q-learning.
+    "scara_centralized_authors_bootstrap_shaping": (
+        {"experiment": {"episodes": 6}, "robot": {"name": "scara"},
+         "env": {"max_steps": 40, "tolerance": 6.0, "goal": "annulus", "first_quadrant": True},
+         "reward": {"kind": "authors", "goal_beta": 100.0, "shaping": True, "shaping_beta": 0.5,
+                    "shaping_gamma": 0.7},
+         "actions": {"step": [0.1, 0.1, 0.1, 0.5], "increments": [-1.0, 0.0, 1.0]},
+         "agent": {"architecture": "centralized", "learner": "q_learning", "bootstrap_terminal": True,
+                   "epsilon": 0.2}},
+        (1, 2), ("explored", "goal_bootstrap", "shaped")),
+    # A two-link clipped chain, discrete reward with shaping (Q values then
+    # carry sin/cos rounding), first-action ties, episodes continuing.
+    "chain_discrete_shaping_first": (
+        {"experiment": {"episodes": 8},
+         "robot": {"name": "planar_chain", "n_links": 2, "joints": "clipped"},
+         "env": {"max_steps": 25, "tolerance": 2.5, "start": "continue"},
+         "reward": {"kind": "discrete", "step_value": -0.1, "shaping": True, "shaping_n": 2.0,
+                    "shaping_beta": 0.01},
+         "observation": {"joint_bins": 3, "angle": "relative"},
+         "actions": {"step": 0.2, "increments": [-1.0, 0.0, 1.0]},
+         "agent": {"tie_break": "first", "epsilon": 0.3, "epsilon_decay": 0.8, "alpha": 0.5, "gamma": 0.9}},
+        (0, 1), ("explored", "informed_greedy", "tie_to_first", "shaped", "limited")),
 }
-
-
-@pytest.fixture(scope="module")
-def words():
-    """One word source for the module, so each word count compiles once."""
-    return ref.LibraryWords()
 
 
 def _library(cfg, seeds, trace_episodes):
@@ -133,7 +178,7 @@ def _assert_same_run(out: train.TrainResult, r: ref.ReferenceResult, cfg: dict, 
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_training_run_matches_numpy_reference(case, words):
+def test_training_run_matches_numpy_reference(case):
     """Every episode of the library's run is the reference's, step by step."""
     raw, seeds, required = CASES[case]
     cfg = config.validate(raw, case)
@@ -141,7 +186,7 @@ def test_training_run_matches_numpy_reference(case, words):
     successes = truncations = 0
     events = dict.fromkeys(required, 0)
     for key, out in _library(cfg, seeds, tuple(range(K))):
-        r = ref.run_reference(cfg, key, words)
+        r = ref.run_reference(cfg, np.asarray(jax.random.key_data(key)))
         label = f"{case} key {jax.random.key_data(key)}"
         _assert_stable(r, label)
         _assert_same_run(out, r, cfg, label)
@@ -153,10 +198,3 @@ def test_training_run_matches_numpy_reference(case, words):
     # case is about must be exercised, or it could pass vacuously.
     assert successes > 0 and truncations > 0, (case, successes, truncations)
     assert all(events.values()), (case, events)
-
-
-@pytest.mark.parametrize("index", [0, 1, 2, 1000])
-def test_library_words_are_the_runs_draws(words, index):
-    """The reference's jitted draws equal the eager ``draw_words``."""
-    key = jax.random.key(7)
-    np.testing.assert_array_equal(words(key, index, 9), np.asarray(train.draw_words(key, index, 9)))

@@ -50,7 +50,8 @@ def env_spec(cfg: dict) -> EnvSpec:
         first_quadrant=cfg["env"]["first_quadrant"],
         start=cfg["env"]["start"],
         reward_kind=cfg["reward"]["kind"],
-        elbow_joint=cfg["reward"]["elbow_joint"],
+        # Only the authors' reward reads the elbow joint.
+        elbow_joint=min(cfg["reward"]["elbow_joint"], n_joints(cfg) - 1),
         max_steps=cfg["env"]["max_steps"],
     )
 

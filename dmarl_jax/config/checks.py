@@ -116,7 +116,7 @@ def check_consistency(cfg: dict, source: str):
             raise ConfigError(f"{source}: robot.lengths has {len(r['lengths'])} entries; the robot has {J} links")
         if any(x <= 0 for x in r["lengths"]):
             raise ConfigError(f"{source}: robot.lengths must be positive, got {r['lengths']}")
-    if cfg["reward"]["elbow_joint"] >= J:
+    if cfg["reward"]["kind"] == "authors" and cfg["reward"]["elbow_joint"] >= J:
         raise ConfigError(f"{source}: reward.elbow_joint is {cfg['reward']['elbow_joint']}; "
                           f"allowed: 0 to {J - 1} for this robot")
     if e["goal_r_low"] > e["goal_r_high"]:

@@ -136,17 +136,49 @@ def environment_info() -> dict:
     }
 
 
-class IncompleteResultsError(RuntimeError):
+class ResultsError(RuntimeError):
+    """A results folder cannot be read as final results (one line, naming
+    the file and what to do)."""
+
+
+class IncompleteResultsError(ResultsError):
     """A results folder whose sweep has not finished (or was interrupted)."""
+
+
+class CorruptResultsError(ResultsError):
+    """A file of a results folder is there but cannot be read (truncated or
+    damaged, by a copy or a disk error: the sweep writes every file
+    atomically)."""
+
+
+def _resume_hint(folder) -> str:
+    return f"python -m dmarl_jax.sweep --resume {folder}"
+
+
+def read_meta(folder) -> dict | None:
+    """A folder's meta.json, or None when it is missing.
+
+    Raises:
+      CorruptResultsError: it is there but not readable JSON.
+    """
+    path = Path(folder) / "meta.json"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as err:
+        raise CorruptResultsError(
+            f"{path} is unreadable ({type(err).__name__}): the folder is not known to be complete; "
+            f"repair it with {_resume_hint(folder)}") from None
 
 
 def is_complete(folder) -> bool:
     """True when ``folder``'s meta.json says every file in it is final."""
     try:
-        meta = json.loads((Path(folder) / "meta.json").read_text())
-    except (OSError, ValueError):
+        meta = read_meta(folder)
+    except CorruptResultsError:
         return False
-    return meta.get("complete") is True
+    return meta is not None and meta.get("complete") is True
 
 
 def load(folder, allow_incomplete: bool = False) -> dict:
@@ -165,17 +197,22 @@ def load(folder, allow_incomplete: bool = False) -> dict:
     Raises:
       IncompleteResultsError: the sweep has not finished (meta.json missing
         or not ``"complete": true``), unless ``allow_incomplete``.
+      CorruptResultsError: meta.json, results.npz or summary.csv is there
+        but unreadable; ``--resume`` rewrites them.
     """
     folder = Path(folder)
     try:
-        meta = json.loads((folder / "meta.json").read_text())
-    except FileNotFoundError:
-        meta = {"complete": False}
+        meta = read_meta(folder)
+    except CorruptResultsError:
+        if not allow_incomplete:
+            raise
+        meta = None
+    meta = meta if meta is not None else {"complete": False}
     if meta.get("complete") is not True:
         if not allow_incomplete:
             raise IncompleteResultsError(
                 f"{folder} is not a complete results folder (the sweep is running or was interrupted); "
-                f"finish it with: python -m dmarl_jax.sweep --resume {folder}")
+                f"finish it with: {_resume_hint(folder)}")
         meta["complete"] = False
         out = {"summary": [], "arrays": {}, "meta": meta}
         if (folder / "summary.csv").is_file() and (folder / "results.npz").is_file():
@@ -185,12 +222,19 @@ def load(folder, allow_incomplete: bool = False) -> dict:
 
 
 def _read_final(folder: Path) -> dict:
-    with np.load(folder / "results.npz") as z:
-        arrays = {k: z[k] for k in z.files}
-    rows = []
-    with open(folder / "summary.csv", newline="") as f:
-        for r in csv.DictReader(f):
-            rows.append({k: _parse(v) for k, v in r.items()})
+    path = folder / "results.npz"
+    try:
+        with open(path, "rb") as f, np.load(f) as z:
+            arrays = {k: z[k] for k in z.files}
+        path = folder / "summary.csv"
+        rows = []
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                rows.append({k: _parse(v) for k, v in r.items()})
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise CorruptResultsError(
+            f"{path} is unreadable ({type(err).__name__}: truncated or damaged); rewrite it with "
+            f"{_resume_hint(folder)}, which recomputes any unreadable chunk") from None
     return {"summary": rows, "arrays": arrays}
 
 
@@ -281,7 +325,8 @@ class FolderLock:
 
 
 def read_json(path) -> dict | None:
-    """A JSON file's content, or None when it is missing or unreadable."""
+    """A JSON file's content, or None when it is missing or unreadable
+    (the manifest, and the meta.json a resumed sweep extends)."""
     try:
         return json.loads(Path(path).read_text())
     except (OSError, ValueError):

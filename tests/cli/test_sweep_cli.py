@@ -242,3 +242,49 @@ def test_cli_missing_file_in_a_real_process(tmp_path):
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip() == f"error: {tmp_path / 'nope.toml'}: no such config file"
     assert not out.exists()
+
+
+def test_resume_repairs_a_damaged_results_file_and_chunk(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main("--config", SMOKE, "--chunk-runs", "4", "--out", out, "--quiet") == 0
+    want = store.load(out)["arrays"]
+    data = (out / "results.npz").read_bytes()
+    (out / "results.npz").write_bytes(data[: len(data) // 3])
+    chunk = sorted((out / "chunks").glob("*.npz"))[1]
+    chunk.write_bytes(chunk.read_bytes()[:100])
+    with pytest.raises(store.CorruptResultsError, match="--resume"):
+        store.load(out)
+    capsys.readouterr()
+    assert main("--resume", out, "--quiet") == 0
+    assert_same(store.load(out)["arrays"], want)
+
+
+def test_a_random_sweep_is_reproducible_seeded_and_resumable(tmp_path, monkeypatch, capsys):
+    def random_sweep(seed):
+        return ["--config", SMOKE, "--set", 'sweep.random={"agent.alpha" = [0.05, 0.9]}',
+                "--set", "sweep.samples=5", "--set", f"sweep.sample_seed={seed}", "--chunk-runs", "4", "--quiet"]
+
+    assert main(*random_sweep(3), "--out", tmp_path / "a") == 0
+    a = store.load(tmp_path / "a")
+    alphas = [r["agent.alpha"] for r in a["summary"]]
+    assert len(set(alphas)) == 5 and all(0.05 <= x <= 0.9 for x in alphas)
+    assert main(*random_sweep(4), "--out", tmp_path / "c") == 0
+    assert [r["agent.alpha"] for r in store.load(tmp_path / "c")["summary"]] != alphas
+    # The same seed again, interrupted after two chunks and resumed: the same numbers.
+    real = execute.run_chunk
+    calls = []
+
+    def flaky(*args, **kw):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(execute, "run_chunk", flaky)
+    assert main(*random_sweep(3), "--out", tmp_path / "b") == 130
+    monkeypatch.setattr(execute, "run_chunk", real)
+    assert main("--resume", tmp_path / "b", "--quiet") == 0
+    b = store.load(tmp_path / "b")
+    assert [r["agent.alpha"] for r in b["summary"]] == alphas
+    assert_same(b["arrays"], a["arrays"])
+    capsys.readouterr()

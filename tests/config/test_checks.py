@@ -76,7 +76,7 @@ BAD = [
     ({"env": {"goal_q_low": [0.0, 0.0]}}, "env.goal_q_low has 2 entries; the robot has 3 joints"),
     ({"robot": {"lengths": [1.0, -1.0, 1.0]}}, "robot.lengths must be positive"),
     ({"robot": {"name": "scara", "lengths": [1.0, 1.0]}}, "robot.lengths applies to planar robots only"),
-    ({"reward": {"elbow_joint": 3}}, "reward.elbow_joint is 3; allowed: 0 to 2"),
+    ({"reward": {"elbow_joint": 3, "kind": "authors"}}, "reward.elbow_joint is 3; allowed: 0 to 2"),
     # names
     ({"robot": {"name": "scra"}}, "did you mean 'scara'"),
     ({"reward": {"kind": "continous"}}, "did you mean 'continuous'"),
@@ -196,3 +196,10 @@ def test_the_numerics_bound_uses_the_learners_rates():
     # sarsa's rate is alpha: 0.1 * 2 * 500 = 100; hysteretic's includes alpha_neg: 0.5 * 2 * 500 = 500.
     assert checks.q_value_bound(tiny(base)) == pytest.approx(100.0)
     assert checks.q_value_bound(tiny({**base, "agent.learner": "hysteretic"})) == pytest.approx(500.0)
+
+
+def test_the_elbow_joint_is_checked_only_where_a_reward_reads_it():
+    one = tiny({"robot.name": "planar_chain", "robot.n_links": 1})  # default elbow_joint 1, unused
+    assert C.env_spec(one).elbow_joint == 0
+    with pytest.raises(C.ConfigError, match="reward.elbow_joint is 1; allowed: 0 to 0"):
+        tiny({"robot.name": "planar_chain", "robot.n_links": 1, "reward.kind": "authors"})

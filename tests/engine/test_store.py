@@ -65,3 +65,19 @@ def test_a_chunk_of_another_plan_is_computed_again(tmp_path):
     assert store.load("e-0-0", "plan-a", 5) is None  # another chunk size
     store.path("e-0-1").write_bytes(b"PK\x03\x04 not a whole file")
     assert store.load("e-0-1", "plan-a", 4) is None
+
+
+def test_damaged_final_files_are_named_with_what_to_do(tmp_path):
+    store_mod.atomic_write_text(tmp_path / "meta.json", '{"complete": tr')  # truncated
+    with pytest.raises(store_mod.CorruptResultsError, match=r"meta\.json is unreadable .*--resume"):
+        store_mod.load(tmp_path)
+    assert not store_mod.is_complete(tmp_path)
+    assert store_mod.load(tmp_path, allow_incomplete=True)["meta"]["complete"] is False
+    store_mod.atomic_write_text(tmp_path / "meta.json", json.dumps({"complete": True}))
+    store_mod.atomic_save_npz(tmp_path / "results.npz", {"a": np.arange(1000)})
+    store_mod.atomic_write_text(tmp_path / "summary.csv", "a\n1\n")
+    assert store_mod.load(tmp_path)["summary"] == [{"a": 1}]
+    data = (tmp_path / "results.npz").read_bytes()
+    (tmp_path / "results.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(store_mod.CorruptResultsError, match=r"results\.npz is unreadable .*recomputes"):
+        store_mod.load(tmp_path)
