@@ -110,7 +110,7 @@ def measure(cfg_path: Path, devices: int | None, chunk_runs: int | None, folder:
         total = z["scale.total_steps"].reshape(-1)  # setting-major, as the chunks
     # Had every run its own lane, a chunk's loop would run as long as its
     # longest run: the fraction of run-slots that would do work. The runner
-    # refills lanes on a CPU (runner.LANES_PER_DEVICE), which recovers most
+    # refills lanes on a CPU (train.lanes.auto_lanes), which recovers most
     # of the rest; this shows what the refill is up against.
     n_dev = len(meta["environment"]["devices_used"])
     B = -(-chunk // n_dev) * n_dev

@@ -12,7 +12,11 @@ count):
   Python loop over steps (the strongest plain-CPU peer);
 * peer (b) ``bench/peers/python_loop.py``: one run at a time in a plain
   Python loop, as the authors' MATLAB demo; timed on a few runs and
-  extrapolated per run-step (its rate does not depend on B).
+  extrapolated per run-step (its rate does not depend on B);
+* peer (c) ``bench/peers/numba_loop.py``: one run at a time compiled with
+  Numba's ``@njit``, on one core, and the same loop over the runs with
+  ``prange`` on every core (compile excluded). Numba is a bench extra
+  (``pip install -e ".[bench]"``); without it this peer is skipped.
 
 A run-step is one environment step of one run (reset iterations are not
 counted); agent-steps are run-steps x joints. Each peer gives the library's
@@ -45,6 +49,11 @@ import jax.numpy as jnp  # noqa: E402
 from dmarl_jax import config as C, train  # noqa: E402
 from bench.peers import numpy_batch, python_loop  # noqa: E402
 
+try:
+    from bench.peers import numba_loop  # noqa: E402
+except ImportError:  # numba is a bench extra
+    numba_loop = None
+
 CONFIGS = {"planar": "paper_planar.toml", "scara": "paper_scara.toml"}
 
 
@@ -58,7 +67,13 @@ def batch_inputs(cfg, B, seed=0):
     return keys, jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), p)
 
 
-def time_library(cfg, B, lanes=None):
+def lanes_used(B, lanes) -> int:
+    """The lanes make_train_batch runs B runs on (one device)."""
+    L = train.lanes.auto_lanes(B, jax.default_backend(), jax.device_count()) if lanes == "auto" else lanes
+    return B if L is None or L >= B else L
+
+
+def time_library(cfg, B, lanes="auto"):
     """(compile s, run s, run-steps, result) of one jitted batch of B runs."""
     spec = C.train_spec(cfg)
     keys, pb = batch_inputs(cfg, B)
@@ -79,6 +94,17 @@ def time_peer(peer_class, cfg, runs):
     t0 = time.perf_counter()
     out = peer.run(kd)
     return time.perf_counter() - t0, int(out.total_steps.sum()), out
+
+
+def time_numba(cfg, runs, parallel=False):
+    """(seconds, run-steps) of the Numba peer on the library's first ``runs``
+    run keys, after a compile on two runs (compile excluded)."""
+    kd = np.asarray(jax.random.key_data(jax.random.split(jax.random.key(0), runs)), np.uint32)
+    peer = numba_loop.NumbaPeer(cfg)
+    peer.run(kd[:2], parallel=parallel)
+    t0 = time.perf_counter()
+    out = peer.run(kd, parallel=parallel)
+    return time.perf_counter() - t0, int(out.total_steps.sum())
 
 
 def devices_subprocess(robot: str, B: int, n_devices: int, lanes) -> dict:
@@ -128,7 +154,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="B = 30 and 1,000, planar only: under 3 minutes")
     ap.add_argument("--robots", nargs="+", choices=list(CONFIGS), default=None)
     ap.add_argument("--batch", nargs="+", type=int, default=None)
-    ap.add_argument("--lanes", type=int, default=64, help="lanes for batches larger than this")
+    ap.add_argument("--lanes", type=int, default=None,
+                    help="lanes of the library's loop (default: make_train_batch's own choice, auto_lanes)")
     ap.add_argument("--loop-runs", type=int, default=3)
     args = ap.parse_args(argv)
     robots = args.robots or (["planar"] if args.quick else ["planar", "scara"])
@@ -136,7 +163,7 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     print(f"machine: {os.cpu_count()} CPU cores; jax {jax.__version__}; devices {jax.devices()}")
     print("run-steps/s = environment steps of all runs / run seconds (compile excluded)\n")
-    headline, numpy_rate = {}, {}
+    headline, numpy_rate, numba_rate = {}, {}, {}
     for robot in robots:
         cfg = load(robot)
         J = C.train_spec(cfg).env.n_joints
@@ -144,11 +171,24 @@ def main(argv=None) -> int:
         loop_rate = loop_steps / loop_s
         print(f"[{robot}] peer (b) python_loop: {loop_rate:,.0f} run-steps/s "
               f"({args.loop_runs} runs, {loop_s:.1f} s)")
+        nb_rate = float("nan")
+        if numba_loop is None:
+            print(f"[{robot}] peer (c) numba: not installed (pip install -e \".[bench]\"); skipped")
+        else:
+            for parallel in (False, True):
+                nb_s, nb_steps = time_numba(cfg, 1000, parallel)
+                rate_c = nb_steps / nb_s
+                print(f"[{robot}] peer (c) numba {'prange, every core' if parallel else '@njit, one core'}: "
+                      f"{rate_c:,.0f} run-steps/s ({1e9 / rate_c:.0f} ns per run-step; 1,000 runs, {nb_s:.2f} s)")
+                numba_rate[(robot, parallel)] = rate_c
+            nb_rate = numba_rate[(robot, False)]
         hdr = (f"{'B':>6} {'lanes':>6} {'compile s':>9} {'run s':>8} {'run-steps/s':>13} "
-               f"{'agent-steps/s':>14} {'numpy s':>8} {'numpy/s':>12} {'x numpy':>8} {'x loop':>8} identical runs")
+               f"{'agent-steps/s':>14} {'numpy s':>8} {'numpy/s':>12} {'x numpy':>8} {'x loop':>8} {'x numba':>8} "
+               f"identical runs")
         print(hdr)
         for B in batches:
-            lanes = args.lanes if B > args.lanes else None
+            lanes = args.lanes if args.lanes else "auto"
+            shown = lanes_used(B, lanes)
             comp, run, steps, lib = time_library(cfg, B, lanes)
             rate = steps / run
             if B <= 10000:
@@ -157,17 +197,17 @@ def main(argv=None) -> int:
                 same = same_results(lib, peer)
             else:
                 np_s, np_rate, same = float("nan"), float("nan"), None
-            print(f"{B:>6} {str(lanes or B):>6} {comp:>9.2f} {run:>8.2f} {rate:>13,.0f} {rate * J:>14,.0f} "
+            print(f"{B:>6} {shown:>6} {comp:>9.2f} {run:>8.2f} {rate:>13,.0f} {rate * J:>14,.0f} "
                   f"{np_s:>8.2f} {np_rate:>12,.0f} {rate / np_rate:>8.1f} {rate / loop_rate:>8.0f} "
-                  f"{'-' if same is None else f'{same:.0%}'}")
-            headline[(robot, B)] = (rate, rate / np_rate, rate / loop_rate)
+                  f"{rate / nb_rate:>8.2f} {'-' if same is None else f'{same:.0%}'}")
+            headline[(robot, B)] = (rate, rate / np_rate, rate / loop_rate, rate / nb_rate)
             if B == 1000:
                 numpy_rate[robot] = np_rate
         # Lanes at the largest batch: where the loop's work per lane saturates.
         B = max(batches)
         if B >= 1000:
             print(f"[{robot}] lanes at B = {B}:", end="")
-            for lanes in (None, 1024, 256, 64):
+            for lanes in (None, 1024, 256, 128, 64, 32):
                 if lanes is not None and lanes >= B:
                     continue
                 _, run, steps, _ = time_library(cfg, B, lanes)
@@ -177,21 +217,25 @@ def main(argv=None) -> int:
     robot = robots[0]
     np_rate_1000 = numpy_rate.get(robot)
     print(f"\n[{robot}] virtual CPU devices at B = 1000 (subprocesses, batch sharded, "
-          f"{args.lanes} lanes per device):")
+          f"{args.lanes or 'auto'} lanes per device):")
     for n in (1, 2):
-        r = devices_subprocess(robot, 1000, n, args.lanes)
+        r = devices_subprocess(robot, 1000, n, args.lanes or "auto")
         if "error" in r:
             print(f"  {n} device(s): failed: {r['error']}")
             continue
         rate = r["steps"] / r["run_s"]
         vs = f", {rate / np_rate_1000:.1f} x numpy_batch (one core)" if np_rate_1000 else ""
+        if (robot, False) in numba_rate:
+            vs += (f", {rate / numba_rate[(robot, False)]:.2f} x numba @njit (one core), "
+                   f"{rate / numba_rate[(robot, True)]:.2f} x numba prange (every core)")
         print(f"  {n} device(s): compile {r['compile_s']:.2f} s, run {r['run_s']:.2f} s, "
               f"{rate:,.0f} run-steps/s{vs}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak memory (this process): {peak:.0f} MiB; wall {time.perf_counter() - t_start:.0f} s")
     key = (robots[0], 1000) if (robots[0], 1000) in headline else next(iter(headline))
-    rate, x_np, x_loop = headline[key]
-    print(f"speedup_vs_numpy_batch={x_np:.2f} speedup_vs_python_loop={x_loop:.0f} run_steps_per_s={rate:.0f}")
+    rate, x_np, x_loop, x_numba = headline[key]
+    print(f"speedup_vs_numpy_batch={x_np:.2f} speedup_vs_python_loop={x_loop:.0f} speedup_vs_numba={x_numba:.2f} "
+          f"run_steps_per_s={rate:.0f}")
     return 0
 
 

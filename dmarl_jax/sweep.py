@@ -3,9 +3,10 @@
 [--resume DIR] [--quiet]``.
 
 With no ``--config`` it runs the built-in default: the paper's two robots
-(``paper_planar.toml`` and ``paper_scara.toml``, shipped in the package),
-30 restarts x 100 episodes each, and prints episodes to convergence beside
-the paper's figures. With configs that have a [sweep] section it runs every
+(``paper_planar.toml``, ``paper_scara.toml`` and the authors'-code SCARA
+``authors_scara.toml``, shipped in the package), 1,000 restarts x 100
+episodes each, and prints episodes to convergence beside the paper's
+figures. With configs that have a [sweep] section it runs every
 setting x restart in memory-sized chunks, sharded over all devices, saves
 each chunk as it finishes (so an interrupted sweep continues with
 ``--resume DIR``), and ends with a results folder and a ranked table.
@@ -27,7 +28,13 @@ from dmarl_jax import config as C
 from dmarl_jax.engine import execute, folder, plan as plan_mod, sharding, store
 from dmarl_jax.report import tables
 
-DEFAULT_CONFIGS = ("paper_planar.toml", "paper_scara.toml")
+DEFAULT_CONFIGS = (
+    "paper_planar.toml",
+    "paper_scara.toml",
+    "authors_scara.toml",
+    "best_planar.toml",
+    "best_scara.toml",
+)
 #: Virtual CPU devices on a CPU-only machine when --devices is not given:
 #: one per core, at most 8. XLA runs a CPU device's program mostly on one
 #: thread, so one device leaves the other cores idle; on the 2-core machine
@@ -91,11 +98,33 @@ def parse_args(argv):
     p.add_argument("--max-hours", type=_positive_float, metavar="H",
                    help="refuse a sweep whose worst case would take longer (default: sweep.max_hours, else 24)")
     p.add_argument("--force", action="store_true", help="run a sweep even if it exceeds the memory or time limits")
+    p.add_argument("--shard", metavar="K/N",
+                   help="run only shard K of N of every config's settings (every N-th from the K-th), "
+                        "into its own folder; --merge puts the shards together")
+    p.add_argument("--merge", nargs="+", metavar="DIR",
+                   help="write --out from the complete folders of every shard of one sweep (no computing)")
     p.add_argument("--distributed", action="store_true",
-                   help="multi-host: call jax.distributed.initialize() first (one process per host)")
+                   help="several processes (hosts): start the same command in each; see docs/sweeps.md")
+    p.add_argument("--coordinator", metavar="HOST:PORT",
+                   help="--distributed: process 0's address (default: $JAX_COORDINATOR_ADDRESS)")
+    p.add_argument("--num-processes", type=_positive_int, metavar="N",
+                   help="--distributed: the number of processes (default: $JAX_NUM_PROCESSES)")
+    p.add_argument("--process-id", type=int, metavar="I",
+                   help="--distributed: this process's id, 0 to N - 1 (default: $JAX_PROCESS_ID)")
+    p.add_argument("--timeout", type=_positive_int, metavar="S", default=sharding.DEFAULT_TIMEOUT_S,
+                   help="--distributed: seconds after which a silent process counts as dead and the run "
+                        f"stops (default {sharding.DEFAULT_TIMEOUT_S})")
     args = p.parse_args(argv)
+    given = [f for f in ("coordinator", "num_processes", "process_id") if getattr(args, f) is not None]
+    if given and not args.distributed:
+        p.error(f"--{given[0].replace('_', '-')} applies to --distributed runs only")
     if args.resume and args.out:
         p.error("--resume DIR continues a sweep in DIR; --out cannot be given with it")
+    if args.merge:
+        bad = [f for f, v in (("--config", args.config), ("--set", args.set), ("--resume", args.resume),
+                              ("--shard", args.shard), ("--distributed", args.distributed)) if v]
+        if bad or not args.out:
+            p.error(f"--merge DIR ... takes --out DIR{f' and no {bad[0]}' if bad else ''}")
     if args.chunk_runs == 1:
         p.error("--chunk-runs must be >= 2")
     return args
@@ -150,8 +179,9 @@ def _progress(quiet: bool):
                               smoothing=0.1)
 
 
-def prepare(args):
-    """Reads and checks everything a sweep needs, writing nothing.
+def prepare(args, writer: bool = True):
+    """Reads and checks everything a sweep needs, writing nothing; only the
+    process that writes (``writer``) checks that a new ``--out`` is free.
 
     Returns:
       (out folder, loaded configs, plan, manifest of a resumed sweep or None).
@@ -159,15 +189,17 @@ def prepare(args):
       config.ConfigError, plan.PlanError, folder.FolderError.
     """
     manifest, paths = None, None
+    shard = folder.parse_shard(args.shard)
     if args.resume:
         out = Path(args.resume)
         manifest = folder.read_manifest(out)
+        shard = folder.stored_shard(manifest, shard, out)
         if not args.config:
             paths = folder.config_paths(out, manifest)
     else:
         out = Path(args.out) if args.out else folder.default_out()
     loaded = load_configs(args, paths)
-    if manifest is None:
+    if manifest is None and writer:
         folder.check_new(out, [c["experiment"]["name"] for c, _ in loaded])
     n_dev = args.devices
     if n_dev is not None and n_dev > len(_devices()):
@@ -176,7 +208,7 @@ def prepare(args):
     p = plan_mod.plan([c for c, _ in loaded], n_devices=n_dev, chunk_runs=args.chunk_runs,
                       memory_gb=args.memory_gb, max_hours=args.max_hours,
                       force=args.force or manifest is not None,
-                      chunk_runs_of=folder.stored_chunk_runs(manifest) if manifest else None)
+                      chunk_runs_of=folder.stored_chunk_runs(manifest) if manifest else None, shard=shard)
     if manifest is not None:
         folder.check_resume(out, p, manifest, [text for _, text in loaded], force=args.force)
     return out, loaded, p, manifest
@@ -202,34 +234,93 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
-    if args.distributed:
-        sharding.initialize_distributed()
+    if args.merge:
+        return merge_folders(args, argv, log)
     # Before anything starts JAX's backends: virtual CPU devices, one per
     # core (a no-op on accelerators and when XLA_FLAGS already chose).
     sharding.configure_cpu_devices(args.devices or min(os.cpu_count() or 1, MAX_AUTO_CPU_DEVICES))
-    try:
-        out, loaded, p, manifest = prepare(args)
-    except (C.ConfigError, plan_mod.PlanError, folder.FolderError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    if args.distributed:
+        try:
+            settings = sharding.distributed_settings(args.coordinator, args.num_processes, args.process_id)
+            sharding.initialize_distributed(settings, args.timeout)
+        except sharding.DistributedError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
     import jax  # noqa: PLC0415
 
+    # Process 0 is the only one that writes the results folder; every
+    # process checks the configs and the plan, and none starts while another
+    # has refused the run.
     writer = jax.process_index() == 0
+    error = None
+    try:
+        out, loaded, p, manifest = prepare(args, writer)
+    except (C.ConfigError, plan_mod.PlanError, folder.FolderError, store.ResultsError) as err:
+        error = str(err)
+    if not sharding.agree(error is None):
+        print(f"error: {error or 'another process refused the run (its message says why)'}", file=sys.stderr)
+        return 2
+    if not writer:
+        execute.execute(p, store.FolderStore(out), writer=False)
+        return 0
+    try:
+        return run_folder(args, argv, out, loaded, p, manifest, log)
+    except OSError as err:
+        where = err.filename or out
+        print(f"error: cannot write {where}: {err.strerror or err}; the chunks already saved are whole: once "
+              f"that is mended, finish with python -m dmarl_jax.sweep --resume {out}", file=sys.stderr)
+        return 2
+
+
+def merge_folders(args, argv, log) -> int:
+    """``--merge DIR ... --out DIR``: one complete results folder from the
+    folders of every shard of a sweep."""
+    out = Path(args.out)
+    try:
+        merged, shards = folder.merge(args.merge)
+        folder.check_new(out, [r.cfg["experiment"]["name"] for r in merged])
+    except (folder.FolderError, C.ConfigError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    lock = store.FolderLock(out)
+    try:
+        lock.acquire()
+        for res in merged:
+            store.atomic_write_text(out / f"{res.cfg['experiment']['name']}.toml", C.dumps(res.cfg))
+        meta = {"complete": False, "command": ["python", "-m", "dmarl_jax.sweep", *argv],
+                "merged_from": [str(f) for f in args.merge], "shards": shards,
+                "compile_s": sum(r.compile_s for r in merged), "run_s": sum(r.run_s for r in merged),
+                "experiments": [{"name": r.cfg["experiment"]["name"], "robot": r.cfg["robot"]["name"],
+                                 "settings": r.overrides, "compile_s": r.compile_s, "run_s": r.run_s,
+                                 "run_steps": r.run_steps} for r in merged]}
+        write_final(out, merged, meta, log)
+    except OSError as err:
+        print(f"error: cannot write {err.filename or out}: {err.strerror or err}", file=sys.stderr)
+        return 2
+    finally:
+        lock.release()
+    tables.print_table(merged)
+    print(f"merged {len(shards)} shards into {out}")
+    return 0
+
+
+def run_folder(args, argv, out: Path, loaded, p, manifest, log) -> int:
+    """Process 0's part of a sweep: the folder's files around the chunks it
+    computes (with the other processes, if any)."""
     started = dt.datetime.now().isoformat(timespec="seconds")
     t0 = time.perf_counter()
     chunks = store.FolderStore(out)
     lock = store.FolderLock(out)
-    if writer:
-        try:
-            lock.acquire()
-        except RuntimeError as err:
-            print(f"error: {err}", file=sys.stderr)
-            return 2
-        if manifest is None and (out / "manifest.json").exists():  # another sweep got there first
-            lock.release()
-            print(f"error: --out {out}: another sweep started in this folder; continue it with "
-                  f"--resume {out}", file=sys.stderr)
-            return 2
+    try:
+        lock.acquire()
+    except RuntimeError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if manifest is None and (out / "manifest.json").exists():  # another sweep got there first
+        lock.release()
+        print(f"error: --out {out}: another sweep started in this folder; continue it with "
+              f"--resume {out}", file=sys.stderr)
+        return 2
     meta: dict = {}
     try:
         old_meta = store.read_json(out / "meta.json") or {}
@@ -249,25 +340,22 @@ def main(argv=None) -> int:
         sessions.append({"started": started, "state": "running", "command": argv})
         meta = {"complete": False, "command": ["python", "-m", "dmarl_jax.sweep", *argv],
                 "started": old_meta.get("started", started), "plan_id": p.id, "chunks": p.n_chunks,
-                "estimate": p.estimate, "environment": _environment(p), "sessions": sessions}
-        if writer:
-            # The configs, then the manifest (from then on the folder can be
-            # resumed), then meta.json saying "incomplete". Until a meta.json
-            # says "complete": true, no reader takes the folder as final.
-            if manifest is None:
-                for cfg, text in loaded:
-                    store.atomic_write_text(out / f"{cfg['experiment']['name']}.toml", text)
-                store.atomic_write_text(out / "manifest.json", json.dumps(folder.manifest(p), indent=2))
-            store.atomic_write_text(out / "meta.json", json.dumps(meta, indent=2, default=str))
-            chunks.clean_temporaries()
+                "shard": folder.shard_text(p.experiments[0].shard), "estimate": p.estimate,
+                "environment": _environment(p), "sessions": sessions}
+        # The configs, then the manifest (from then on the folder can be
+        # resumed), then meta.json saying "incomplete". Until a meta.json
+        # says "complete": true, no reader takes the folder as final.
+        if manifest is None:
+            for cfg, text in loaded:
+                store.atomic_write_text(out / f"{cfg['experiment']['name']}.toml", text)
+            store.atomic_write_text(out / "manifest.json", json.dumps(folder.manifest(p), indent=2))
+        store.atomic_write_text(out / "meta.json", json.dumps(meta, indent=2, default=str))
+        chunks.clean_temporaries()
         for e in p.experiments:
             log(f"[{e.name}] {e.cfg['robot']['name']}: {len(e.configs)} setting(s) x "
                 f"{e.cfg['experiment']['restarts']} restarts x {e.cfg['experiment']['episodes']} episodes, "
                 f"{sum(g.n_chunks for g in e.groups)} chunk(s) in {len(e.groups)} compiled group(s)")
-        all_results, info = execute.execute(p, chunks, progress=_progress(args.quiet), log=log,
-                                            writer=writer)
-        if not writer:
-            return 0
+        all_results, info = execute.execute(p, chunks, progress=_progress(args.quiet), log=log)
         for res in all_results:
             log(f"[{res.cfg['experiment']['name']}] compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, "
                 f"{res.run_steps / max(res.run_s, 1e-9):.3g} run-steps/s")
@@ -282,7 +370,7 @@ def main(argv=None) -> int:
                           "run_steps": r.run_steps} for r in all_results])
         write_final(out, all_results, meta, log)
     except KeyboardInterrupt:
-        if writer and meta.get("sessions"):
+        if meta.get("sessions"):
             sessions[-1].update(state="interrupted", wall_s=time.perf_counter() - t0)
             store.atomic_write_text(out / "meta.json", json.dumps(meta, indent=2, default=str))
         print(f"\ninterrupted; the finished chunks are saved. Continue with: "

@@ -74,6 +74,8 @@ def robot_from_config(cfg: dict) -> DHRobot:
     """The chain a config names (paper Tables 1 and 2, SCARA limits of the
     authors' code)."""
     r = cfg["robot"]
+    if r["name"] in ("dh", "puma560"):
+        return dh_robot_from_config(r)
     if r["name"] == "scara":
         d4 = r["d4_max"]
         return DHRobot(
@@ -96,6 +98,29 @@ def robot_from_config(cfg: dict) -> DHRobot:
         lower=f32(np.full(n, -np.pi)), upper=f32(np.full(n, np.pi)),
         wrap=np.full(n, r["joints"] == "continuous"), home=zeros,
     )
+
+
+# The PUMA 560 (standard DH, metres and radians) and its joint limits in degrees.
+PUMA560 = {"d": (0.6718, 0.0, 0.15005, 0.4318, 0.0, 0.0), "a": (0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
+           "alpha": (np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0),
+           "limits_deg": ((-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266))}
+
+
+def dh_robot_from_config(r: dict) -> DHRobot:
+    """A ``dh`` robot from its table in the config, or the PUMA 560."""
+    if r["name"] == "puma560":
+        lim = np.radians(np.asarray(PUMA560["limits_deg"], np.float64))
+        return DHRobot(theta=f32(np.zeros(6)), d=f32(PUMA560["d"]), a=f32(PUMA560["a"]), alpha=f32(PUMA560["alpha"]),
+                       prismatic=np.zeros(6, bool), lower=f32(lim[:, 0]), upper=f32(lim[:, 1]),
+                       wrap=np.zeros(6, bool), home=f32(np.zeros(6)))
+    prismatic = np.asarray([c == "P" for c in r["joint_types"]])
+    J = len(prismatic)
+    row = lambda k: f32(np.broadcast_to(np.asarray(r[k], np.float64), (J,)))
+    lower = row("lower") if r["lower"] is not None else f32(np.where(prismatic, 0.0, -np.pi))
+    upper = row("upper") if r["upper"] is not None else f32(np.where(prismatic, 1.0, np.pi))
+    home = row("home") if r["home"] is not None else f32(np.minimum(np.maximum(0.0, lower), upper))
+    return DHRobot(theta=row("theta"), d=row("d"), a=row("a"), alpha=row("alpha"), prismatic=prismatic,
+                   lower=lower, upper=upper, wrap=~prismatic & (r["joints"] == "continuous"), home=home)
 
 
 def dh_product64(theta, d, a, alpha, prismatic, q):
@@ -220,16 +245,24 @@ def joint_bin(robot: DHRobot, q: np.ndarray, j: int, n_bins: int, angle_mode: st
     return int(min(max(math.floor(F32(frac * F32(n_bins))), 0), n_bins - 1))
 
 
+def per_agent_bins(n_bins, J: int) -> list[int]:
+    """One bin count per agent (a config gives one for all, or a list)."""
+    return list(n_bins) if isinstance(n_bins, (list, tuple)) else [n_bins] * J
+
+
 def observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes=None) -> list[int]:
-    """Each agent's state: the shared reaching index and its own joint bin."""
+    """Each agent's state: the shared reaching index and its own joint bin,
+    the bins at a stride of the largest agent's count."""
     g = reaching_index(pos, goal, dead_zone, notes)
-    return [g * max(n_bins, 1) + joint_bin(robot, q, j, n_bins, angle_mode)
-            for j in range(robot.n_joints)]
+    bins = per_agent_bins(n_bins, robot.n_joints)
+    stride = max(max(bins), 1)
+    return [g * stride + joint_bin(robot, q, j, bins[j], angle_mode) for j in range(robot.n_joints)]
 
 
-def n_states(n_bins: int) -> int:
-    """States of one agent's table: 27 reaching indices times its bins."""
-    return 27 * max(n_bins, 1)
+def n_states(n_bins) -> int:
+    """States of one agent's table: 27 reaching indices times the largest
+    agent's bins."""
+    return 27 * max(max(per_agent_bins(n_bins, 1)), 1)
 
 
 # -- rewards ---------------------------------------------------------------------
@@ -472,7 +505,7 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
     A = len(increments)
     step = f32(np.broadcast_to(f32(cfg["actions"]["step"]), (J,)))
     n_bins, angle_mode = obs_cfg["joint_bins"], obs_cfg["angle"]
-    nb = max(n_bins, 1)
+    nb = n_states(n_bins) // 27
     dead_zone = F32(obs_cfg["dead_zone"])
     tolerance = F32(env["tolerance"])
     max_steps, K = env["max_steps"], cfg["experiment"]["episodes"]

@@ -1,8 +1,9 @@
 """The performance peers of bench/throughput.py against the library.
 
-``bench/peers/numpy_batch.py`` (B runs vectorised in NumPy) and
-``bench/peers/python_loop.py`` (one run at a time, scalar Python) are what
-the library's speed is compared with, so they must do the library's work:
+``bench/peers/numpy_batch.py`` (B runs vectorised in NumPy),
+``bench/peers/python_loop.py`` (one run at a time, scalar Python) and
+``bench/peers/numba_loop.py`` (one run at a time compiled with Numba, a
+bench extra) are what the library's speed is compared with, so they must do the library's work:
 the same protocol, the same random words, the same decisions. On tiny
 configs they must give the library's per-episode steps and successes
 exactly, and its returns, distances and Q tables to float32 tolerance
@@ -38,7 +39,7 @@ import numpy_reference as ref  # noqa: E402
 B = 4  # runs per case
 # As tests/test_reference.py: far beyond the float32 rounding of positions
 # (~1e-5 at a reach of 40, closed form vs DH chain) and of epsilon or Q.
-MIN_MARGINS = {"goal_index": 1e-4, "tolerance": 1e-4, "explore": 1e-5, "tie": 1e-5}
+MIN_MARGINS = {"goal_index": 1e-4, "tolerance": 1e-4, "explore": 1e-5, "tie": 1e-5, "leniency": 1e-5}
 
 CASES = {
     # The paper's planar protocol (annulus goals in the first quadrant, home
@@ -104,12 +105,6 @@ REFERENCE_ONLY = {
 }
 
 
-@pytest.fixture(scope="module")
-def words():
-    """One word source for the module, so each word count compiles once."""
-    return ref.LibraryWords()
-
-
 def _keys(seed):
     keys = jax.random.split(jax.random.key(seed), B)
     return keys, np.asarray(jax.random.key_data(keys), np.uint32)
@@ -123,12 +118,12 @@ def _library(cfg, keys):
     return jax.tree.map(np.asarray, jax.jit(train.make_train_batch(spec))(keys, batched))
 
 
-def _references(cfg, keys, words, label):
+def _references(cfg, keys, label):
     """The reference's runs, each checked to be far from every threshold;
     returns them and their branch counts summed."""
     runs, events = [], {}
     for key in keys:
-        r = ref.run_reference(cfg, key, words)
+        r = ref.run_reference(cfg, np.asarray(jax.random.key_data(key)))
         close = {k: v for k, v in r.margins.items() if v < MIN_MARGINS[k]}
         assert not close, f"{label}: a decision lies within rounding of its threshold {close}; pick another seed"
         runs.append(r)
@@ -168,28 +163,46 @@ def _assert_not_vacuous(result, events, label):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
-def test_peers_match_library(case, words):
+def test_peers_match_library(case):
     """Both peers give the library's episodes from the library's draws."""
     raw, seed = CASES[case]
     cfg = config.validate(raw, case)
     keys, key_data = _keys(seed)
     lib = _library(cfg, keys)
-    _, events = _references(cfg, keys, words, case)
+    _, events = _references(cfg, keys, case)
     _assert_not_vacuous(lib, events, case)
     _assert_same(numpy_batch.train_batch(cfg, key_data, return_q=True), lib, f"{case} numpy_batch")
     _assert_same(python_loop.train_runs(cfg, key_data, return_q=True), lib, f"{case} python_loop")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("case", list(REFERENCE_ONLY))
-def test_peers_match_reference(case, words):
-    """Branches the library cases leave out, against the reference."""
-    raw, seed = REFERENCE_ONLY[case]
+def _reference_episodes(cases, case):
+    """(cfg, key data, the reference's stacked runs) of a case, checked to
+    take the branches it is named after."""
+    raw, seed = cases[case]
     cfg = config.validate(raw, case)
     keys, key_data = _keys(seed)
-    runs, events = _references(cfg, keys, words, case)
+    runs, events = _references(cfg, keys, case)
     expect = _stack(runs)
     _assert_not_vacuous(expect, events, case)
+    return cfg, key_data, expect
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(CASES) + list(REFERENCE_ONLY))
+def test_numba_peer_matches_the_reference(case):
+    """The Numba peer (bench extra; skipped without numba), one run at a
+    time and spread over the cores, gives the reference's episodes."""
+    numba_loop = pytest.importorskip("bench.peers.numba_loop", reason="numba is a bench extra")
+    cfg, key_data, expect = _reference_episodes({**CASES, **REFERENCE_ONLY}, case)
+    _assert_same(numba_loop.train_runs(cfg, key_data, return_q=True), expect, f"{case} numba")
+    _assert_same(numba_loop.train_runs(cfg, key_data, parallel=True, return_q=True), expect, f"{case} numba prange")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(REFERENCE_ONLY))
+def test_peers_match_reference(case):
+    """Branches the library cases leave out, against the reference."""
+    cfg, key_data, expect = _reference_episodes(REFERENCE_ONLY, case)
     _assert_same(numpy_batch.train_batch(cfg, key_data, return_q=True), expect, f"{case} numpy_batch")
     _assert_same(python_loop.train_runs(cfg, key_data, return_q=True), expect, f"{case} python_loop")
 

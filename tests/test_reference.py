@@ -120,6 +120,26 @@ CASES = {
          "actions": {"step": 0.2, "increments": [-1.0, 0.0, 1.0]},
          "agent": {"tie_break": "first", "epsilon": 0.3, "epsilon_decay": 0.8, "alpha": 0.5, "gamma": 0.9}},
         (0, 1), ("explored", "informed_greedy", "tie_to_first", "shaped", "limited")),
+    # The PUMA 560 in 3D: a standard DH table with twists, clipped limits,
+    # goals from a joint box, bins on the shoulder and the elbow only.
+    "puma_bins_shoulder_elbow": (
+        {"experiment": {"episodes": 6}, "robot": {"name": "puma560"},
+         "env": {"max_steps": 30, "tolerance": 0.15, "goal": "joints",
+                 "goal_q_low": [-0.8, -0.8, -0.8, 0.0, 0.0, 0.0], "goal_q_high": [0.8, 0.8, 0.8, 0.0, 0.0, 0.0]},
+         "observation": {"joint_bins": [0, 3, 3, 0, 0, 0], "angle": "relative"},
+         "actions": {"step": 0.05}, "agent": {"epsilon": 0.2, "gamma": 0.9}},
+        (0, 1), ("explored", "informed_greedy")),
+    # A dh table of an RRP arm with twists and a prismatic joint, wrapping
+    # revolute joints.
+    "dh_rrp_continuous": (
+        {"experiment": {"episodes": 6},
+         "robot": {"name": "dh", "joint_types": "RRP", "a": [1.0, 0.8, 0.0], "alpha": [0.5, -0.7, 0.0],
+                   "d": [0.3, 0.0, 0.1], "theta": [0.0, 0.4, 0.0], "lower": [-3.0, -3.0, 0.0],
+                   "upper": [3.0, 3.0, 0.6], "home": [0.0, 0.0, 0.3], "joints": "continuous"},
+         "env": {"max_steps": 30, "tolerance": 0.25, "goal": "joints"},
+         "observation": {"joint_bins": 2, "angle": "absolute"}, "actions": {"step": 0.15},
+         "agent": {"epsilon": 0.2, "gamma": 0.9}},
+        (0, 1), ("explored", "informed_greedy", "limited")),
 }
 
 

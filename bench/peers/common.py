@@ -259,6 +259,8 @@ class Problem:
             reach = float(np.sum(np.asarray(ls, np.float64)))
         else:
             raise NotImplementedError(f"peers support planar arms and the SCARA, not {rb['name']!r}")
+        if isinstance(obs["joint_bins"], list):
+            raise NotImplementedError("peers support one joint_bins count for every agent")
         increments = np.atleast_1d(np.asarray(cfg["actions"]["increments"], F32))
         A = increments.size
         step = np.broadcast_to(np.asarray(cfg["actions"]["step"], F32), (J,))

@@ -17,14 +17,25 @@ from dmarl_jax.core.rewards import RewardParams
 from dmarl_jax.train.spec import Params, TrainSpec
 
 
+#: Joints of the robots whose count the config does not set.
+FIXED_JOINTS = {"planar_3link": 3, "scara": 4, "puma560": 6}
+#: The keys of a ``dh`` robot's table (and its optional limits and home).
+DH_ROWS = ("a", "alpha", "d", "theta")
+DH_OPTIONAL = ("lower", "upper", "home")
+
+
 def n_joints(cfg: dict) -> int:
     """Joints of the config's robot."""
     r = cfg["robot"]
-    if r["name"] == "scara":
-        return 4
-    if r["name"] == "planar_3link":
-        return 3
+    if r["name"] in FIXED_JOINTS:
+        return FIXED_JOINTS[r["name"]]
+    if r["name"] == "dh":
+        return len(r["joint_types"] or "")
     return r["n_links"]
+
+
+def _listed(v, J):
+    return None if v is None else list(np.broadcast_to(np.asarray(v, np.float64), (J,)))
 
 
 def make_robot(cfg: dict) -> robots.Robot:
@@ -33,10 +44,21 @@ def make_robot(cfg: dict) -> robots.Robot:
     continuous = r["joints"] == "continuous"
     if r["name"] == "scara":
         return robots.scara(d4_max=r["d4_max"])
+    if r["name"] == "puma560":
+        return robots.puma560()
+    if r["name"] == "dh":
+        J = n_joints(cfg)
+        return robots.dh(**{k: _listed(r[k], J) for k in DH_ROWS + DH_OPTIONAL},
+                         joint_types=r["joint_types"], continuous=continuous)
     if r["name"] == "planar_3link":
         lengths = r["lengths"] or robots.PLANAR_3LINK_LENGTHS
         return robots.planar_chain(3, lengths, continuous=continuous)
     return robots.planar_chain(r["n_links"], r["lengths"], continuous=continuous)
+
+
+def _bins(v):
+    """joint_bins as EnvSpec holds it: an int, or a tuple (hashable)."""
+    return tuple(v) if isinstance(v, list) else v
 
 
 def env_spec(cfg: dict) -> EnvSpec:
@@ -44,7 +66,7 @@ def env_spec(cfg: dict) -> EnvSpec:
     return EnvSpec(
         n_joints=n_joints(cfg),
         n_actions=len(np.atleast_1d(cfg["actions"]["increments"])),
-        n_bins=cfg["observation"]["joint_bins"],
+        n_bins=_bins(cfg["observation"]["joint_bins"]),
         angle_mode=cfg["observation"]["angle"],
         goal_mode=cfg["env"]["goal"],
         first_quadrant=cfg["env"]["first_quadrant"],
@@ -79,6 +101,8 @@ def static_key(cfg: dict) -> tuple:
                 items.append((f"{section}.{key}", tuple(v) if isinstance(v, list) else v))
     if cfg["robot"]["name"] != "planar_chain":
         items = [(k, v) for k, v in items if k != "robot.n_links"]
+    if cfg["robot"]["name"] != "dh":
+        items = [(k, v) for k, v in items if k != "robot.joint_types"]
     return tuple(items)
 
 

@@ -95,6 +95,7 @@ def check_consistency(cfg: dict, source: str):
         raise ConfigError(f"{source}: experiment.name {name!r} becomes a file name; allowed: 1 to 100 "
                           f"letters, digits, '.', '_' or '-', starting with a letter or digit")
     J = build.n_joints(cfg)
+    check_dh(r, J, source)
     for key in ("goal_q_low", "goal_q_high"):
         v = e[key]
         if isinstance(v, list) and len(v) != J:
@@ -104,14 +105,18 @@ def check_consistency(cfg: dict, source: str):
         if np.any(lo > hi):
             raise ConfigError(f"{source}: env.goal_q_low ({e['goal_q_low']}) exceeds env.goal_q_high "
                               f"({e['goal_q_high']})")
+    bins = cfg["observation"]["joint_bins"]
+    if isinstance(bins, list) and len(bins) != J:
+        raise ConfigError(f"{source}: observation.joint_bins has {len(bins)} entries; the robot has {J} joints "
+                          f"(one count for every agent, or one per joint)")
     step = cfg["actions"]["step"]
     if isinstance(step, list) and len(step) != J:
         raise ConfigError(f"{source}: actions.step has {len(step)} entries; the robot has {J} joints")
     if r["lengths"] is not None and not isinstance(r["lengths"], list):
         raise ConfigError(f"{source}: robot.lengths must be a list of {J} link lengths, got {short(r['lengths'])}")
     if isinstance(r["lengths"], list):
-        if r["name"] == "scara":
-            raise ConfigError(f"{source}: robot.lengths applies to planar robots only, robot.name is 'scara'")
+        if r["name"] not in ("planar_3link", "planar_chain"):
+            raise ConfigError(f"{source}: robot.lengths applies to planar robots only, robot.name is {r['name']!r}")
         if len(r["lengths"]) != J:
             raise ConfigError(f"{source}: robot.lengths has {len(r['lengths'])} entries; the robot has {J} links")
         if any(x <= 0 for x in r["lengths"]):
@@ -126,6 +131,43 @@ def check_consistency(cfg: dict, source: str):
                           f"({e['goal_phi_high']})")
     check_sizes(cfg, source)
     check_numerics(cfg, source)
+
+
+def check_dh(r: dict, J: int, source: str):
+    """A ``dh`` robot's table: joint types, one row value per joint, limits
+    in order, home within them; the table's keys refused for other robots."""
+    keys = ("joint_types",) + build.DH_ROWS + build.DH_OPTIONAL
+    if r["name"] != "dh":
+        given = [k for k in keys if r[k] is not None]
+        if given:
+            raise ConfigError(f"{source}: robot.{given[0]} applies to robot.name = \"dh\" only, robot.name is "
+                              f"{r['name']!r}")
+        return
+    types = r["joint_types"]
+    if not types or any(c not in robots.JOINT_TYPES for c in types):
+        raise ConfigError(f"{source}: robot.joint_types must be a string of at least one R (revolute) or P "
+                          f"(prismatic) per joint, got {short(types)}")
+    for k in build.DH_ROWS:
+        if r[k] is None:
+            raise ConfigError(f"{source}: robot.{k} is missing; a dh robot needs robot.a, robot.alpha, robot.d and "
+                              f"robot.theta, one number per joint ({J}: {types})")
+    for k in build.DH_ROWS + build.DH_OPTIONAL:
+        if isinstance(r[k], list) and len(r[k]) != J:
+            raise ConfigError(f"{source}: robot.{k} has {len(r[k])} entries; robot.joint_types {types!r} has {J} "
+                              f"joints")
+    # The limits as robots.dh fills them in: [-pi, pi] revolute, [0, 1] prismatic.
+    prismatic = np.asarray([c == "P" for c in types])
+    lo = np.where(prismatic, 0.0, -math.pi) if r["lower"] is None else np.broadcast_to(np.asarray(r["lower"], float), (J,))
+    hi = np.where(prismatic, 1.0, math.pi) if r["upper"] is None else np.broadcast_to(np.asarray(r["upper"], float), (J,))
+    if np.any(lo > hi):
+        raise ConfigError(f"{source}: robot.lower {lo.tolist()} exceeds robot.upper {hi.tolist()} at joint "
+                          f"{int(np.argmax(lo > hi))}")
+    if r["home"] is not None:
+        home = np.broadcast_to(np.asarray(r["home"], np.float64), (J,))
+        bad = (home < lo - 1e-12) | (home > hi + 1e-12)
+        if np.any(bad):
+            raise ConfigError(f"{source}: robot.home {home.tolist()} lies outside the limits at joint "
+                              f"{int(np.argmax(bad))} ([{lo[np.argmax(bad)]:g}, {hi[np.argmax(bad)]:g}])")
 
 
 def check_sizes(cfg: dict, source: str):
@@ -182,14 +224,9 @@ def table_bytes(cfg: dict) -> int:
 # -- numerics ---------------------------------------------------------------------
 
 def max_reach(cfg: dict) -> float:
-    """An upper bound on the end effector's distance from the base."""
-    r = cfg["robot"]
-    if r["name"] == "scara":
-        return sum(robots.SCARA_LINK_LENGTHS) + r["d4_max"]
-    if r["lengths"] is not None:
-        return float(sum(r["lengths"]))
-    # planar_chain's default lengths give every chain the paper arm's reach.
-    return float(sum(robots.PLANAR_3LINK_LENGTHS))
+    """An upper bound on the end effector's distance from the base
+    (:func:`dmarl_jax.core.robots.reach_bound`)."""
+    return robots.reach_bound(build.make_robot(cfg))
 
 
 def max_distance(cfg: dict) -> float:
@@ -197,12 +234,15 @@ def max_distance(cfg: dict) -> float:
     the reach plus the largest goal norm."""
     e, reach = cfg["env"], max_reach(cfg)
     if e["goal"] == "joints":
-        goal = reach
-        if cfg["robot"]["name"] == "scara":
-            # A goal box may put the prismatic d4 beyond its limits.
-            ends = [abs(float(np.broadcast_to(e[k], (4,))[3])) for k in ("goal_q_low", "goal_q_high")
-                    if e[k] is not None]
-            goal = sum(robots.SCARA_LINK_LENGTHS) + max(ends + [cfg["robot"]["d4_max"]])
+        # Goals are FK of a joint box, which may put a prismatic joint
+        # beyond its limits.
+        robot = build.make_robot(cfg)
+        J = robot.n_joints
+        lo = robot.lower if e["goal_q_low"] is None else np.broadcast_to(e["goal_q_low"], (J,))
+        hi = robot.upper if e["goal_q_high"] is None else np.broadcast_to(e["goal_q_high"], (J,))
+        travel = np.maximum(np.abs(np.asarray(lo, np.float64)), np.abs(np.asarray(hi, np.float64)))
+        links = np.abs(np.asarray(robot.a, np.float64)) + np.abs(np.asarray(robot.d, np.float64))
+        goal = float(np.sum(links) + np.sum(np.where(np.asarray(robot.prismatic), travel, 0.0)))
     else:
         z = reach if e["goal_z"] == "home" else abs(e["goal_z"])
         goal = math.hypot(max(abs(e["goal_r_low"]), abs(e["goal_r_high"])), z)

@@ -68,8 +68,9 @@ def validate_sweep(raw, source: str) -> dict:
 
     ``grid``: a table ``{"section.key" = [values, ...]}``, crossed;
     ``settings``: a list of tables of overrides, used as given;
-    ``random``: a table ``{"section.key" = [low, high]}`` sampled uniformly
-    ``samples`` times with ``sample_seed``. At most one of the three (none:
+    ``random``: a table ``{"section.key" = [low, high]}`` of float keys
+    (a per-joint key such as ``actions.step`` gets one number for every
+    joint) sampled uniformly ``samples`` times with ``sample_seed``. At most one of the three (none:
     one setting, the config itself).
 
     Engine options: ``trace`` (record the joint paths of the last episodes;
@@ -134,7 +135,7 @@ def validate_sweep(raw, source: str) -> dict:
         out["random"] = {}
         for dotted, bounds in rnd.items():
             field = S.field_of(dotted, f"{source}: sweep.random")
-            if field.kind != "float" or not isinstance(bounds, list) or len(bounds) != 2:
+            if field.kind not in ("float", "floats") or not isinstance(bounds, list) or len(bounds) != 2:
                 raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high] of a float key")
             if any(v is None or isinstance(v, bool) or not isinstance(v, (int, float)) for v in bounds):
                 raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high], two numbers; "

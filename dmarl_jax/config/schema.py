@@ -35,8 +35,9 @@ class ConfigError(ValueError):
 class Field:
     """One config key.
 
-    kind: ``int``, ``float``, ``bool``, ``str``, ``floats`` (a number or a
-    list of numbers), ``floats_or_none``, ``float_or_home``.
+    kind: ``int``, ``ints`` (an integer or a list of integers), ``float``,
+    ``bool``, ``str``, ``floats`` (a number or a list of numbers),
+    ``floats_or_none``, ``float_or_home``.
     static: True when the key fixes shapes or control flow (a sweep over it
     compiles one program per value); False when it is a traced value.
     """
@@ -84,9 +85,19 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "name": _f("str", "planar_3link", "robot model", static=True, choices=tuple(robots.ROBOTS)),
         "n_links": _f("int", 3, "links of planar_chain", static=True, rng=_rng(1, 64)),
         "lengths": _f("floats_or_none", None, "link lengths of a planar robot (default: paper Table 1)"),
-        "joints": _f("str", "continuous", "planar revolute joints wrap (continuous) or clip to [-pi, pi]",
-                     static=True, choices=("continuous", "clipped")),
+        "joints": _f("str", "continuous", "revolute joints of a planar or dh robot wrap (continuous) or clip "
+                     "to their limits", static=True, choices=("continuous", "clipped")),
         "d4_max": _f("float", 2.0, "SCARA prismatic range [0, d4_max]", rng=POS),
+        "joint_types": _f("str", None, 'dh: one character per joint, "R" revolute or "P" prismatic, e.g. "RRRP"',
+                          static=True),
+        "a": _f("floats_or_none", None, "dh: link lengths a_i along x_i"),
+        "alpha": _f("floats_or_none", None, "dh: link twists alpha_i about x_i (rad)"),
+        "d": _f("floats_or_none", None, "dh: offsets d_i along z_{i-1} (a prismatic joint's variable adds to it)"),
+        "theta": _f("floats_or_none", None, "dh: offsets theta_i about z_{i-1} (rad; a revolute joint's "
+                    "variable adds to it)"),
+        "lower": _f("floats_or_none", None, "dh: lower joint limits (default -pi, or 0 for prismatic joints)"),
+        "upper": _f("floats_or_none", None, "dh: upper joint limits (default pi, or 1 for prismatic joints)"),
+        "home": _f("floats_or_none", None, "dh: the pose every episode starts from (default 0 within the limits)"),
     },
     "env": {
         "max_steps": _f("int", 400, "step limit of an episode (truncation)", static=True,
@@ -104,7 +115,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "goal_z": _f("float_or_home", "home", "annulus goals: z, or 'home' for the tool z at home"),
     },
     "observation": {
-        "joint_bins": _f("int", 0, "joint-angle bins per agent; 0 = goal index only", static=True,
+        "joint_bins": _f("ints", 0, "joint-angle bins per agent (one count, or one per joint); 0 = goal index "
+                         "only", static=True,
                          rng=_rng(0, 4096)),
         "angle": _f("str", "relative", "binned joint feature", static=True,
                     choices=observations.ANGLE_MODES),
@@ -222,6 +234,11 @@ def coerce(field: Field, value, where: str):
     if k == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             fail("an integer")
+        v = value
+    elif k == "ints":
+        vals = value if isinstance(value, list) else [value]
+        if not vals or any(isinstance(x, bool) or not isinstance(x, int) for x in vals):
+            fail("an integer or a non-empty list of integers")
         v = value
     elif k == "float":
         v = number(value)

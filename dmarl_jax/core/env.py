@@ -33,7 +33,8 @@ class EnvSpec:
     Attributes:
       n_joints: number of joints (one agent each).
       n_actions: number of increments each agent chooses from.
-      n_bins: joint-angle bins per agent; 0 or 1 means goal index only.
+      n_bins: joint-angle bins per agent, one count for all or a tuple with
+        one per agent; 0 or 1 means goal index only.
       angle_mode: ``relative`` or ``absolute`` joint feature for the bins.
       goal_mode: ``joints`` (uniform joint configuration mapped through
         forward kinematics: reachable by construction) or ``annulus``
@@ -48,7 +49,7 @@ class EnvSpec:
 
     n_joints: int
     n_actions: int = 5
-    n_bins: int = 0
+    n_bins: int | tuple = 0
     angle_mode: str = "relative"
     goal_mode: str = "joints"
     first_quadrant: bool = False

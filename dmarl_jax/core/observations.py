@@ -47,9 +47,27 @@ def joint_features(robot: Robot, q: jnp.ndarray, angle_mode: str) -> jnp.ndarray
     raise ValueError(f"angle_mode must be one of {ANGLE_MODES}, got {angle_mode!r}")
 
 
-def joint_bins(robot: Robot, q: jnp.ndarray, n_bins: int, angle_mode: str) -> jnp.ndarray:
+def max_bins(n_bins) -> int:
+    """The largest bin count of ``n_bins`` (one count for every agent, or a
+    tuple with one per agent), at least 1: the bins' stride in a state."""
+    return max(max(n_bins) if isinstance(n_bins, tuple) else n_bins, 1)
+
+
+def joint_bins(robot: Robot, q: jnp.ndarray, n_bins, angle_mode: str) -> jnp.ndarray:
     """[J] int32 bin of each agent's joint feature, n_bins equal bins over
-    [-pi, pi) for revolute joints and over [lower, upper] for prismatic ones."""
+    [-pi, pi) for revolute joints and over [lower, upper] for prismatic ones.
+
+    ``n_bins`` is one count for every agent, or a tuple with one count per
+    agent (0 or 1: that agent sees no bin of its joint)."""
+    if isinstance(n_bins, tuple):
+        if len(n_bins) != q.shape[-1]:
+            raise ValueError(f"n_bins has {len(n_bins)} entries for {q.shape[-1]} joints")
+        nb = jnp.asarray([max(b, 1) for b in n_bins], jnp.float32)
+        x = joint_features(robot, q, angle_mode)
+        lo = jnp.where(robot.prismatic, robot.lower, -jnp.pi)
+        hi = jnp.where(robot.prismatic, robot.upper, jnp.pi)
+        frac = (x - lo) / jnp.maximum(hi - lo, 1e-12)
+        return jnp.clip(jnp.floor(frac * nb), 0, nb - 1).astype(jnp.int32)
     if n_bins <= 1:
         return jnp.zeros(q.shape, jnp.int32)
     x = joint_features(robot, q, angle_mode)
@@ -59,16 +77,17 @@ def joint_bins(robot: Robot, q: jnp.ndarray, n_bins: int, angle_mode: str) -> jn
     return jnp.clip(jnp.floor(frac * n_bins), 0, n_bins - 1).astype(jnp.int32)
 
 
-def observe(robot: Robot, q, pos, goal, dead_zone, n_bins: int, angle_mode: str) -> jnp.ndarray:
-    """[J] int32 state index of each agent: goal_index * n_bins + bin_i.
+def observe(robot: Robot, q, pos, goal, dead_zone, n_bins, angle_mode: str) -> jnp.ndarray:
+    """[J] int32 state index of each agent: goal_index * max_bins + bin_i.
 
     With n_bins <= 1 every agent sees the goal index only (the authors' code);
-    otherwise also its own joint bin (the paper's text).
+    otherwise also its own joint bin (the paper's text). A tuple gives each
+    agent its own count.
     """
     g = goal_index(pos, goal, dead_zone)
-    return g * max(n_bins, 1) + joint_bins(robot, q, n_bins, angle_mode)
+    return g * max_bins(n_bins) + joint_bins(robot, q, n_bins, angle_mode)
 
 
-def n_states(n_bins: int) -> int:
-    """Number of states of one agent's table."""
-    return N_GOAL_INDICES * max(n_bins, 1)
+def n_states(n_bins) -> int:
+    """Number of states of one agent's table (the largest agent's)."""
+    return N_GOAL_INDICES * max_bins(n_bins)

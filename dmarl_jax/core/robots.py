@@ -133,4 +133,75 @@ def scara(d4_max: float = 2.0) -> Robot:
     )
 
 
-ROBOTS = {"planar_3link": planar_3link, "scara": scara, "planar_chain": planar_chain}
+JOINT_TYPES = "RP"  # revolute, prismatic
+
+
+def dh(a: Sequence[float], alpha: Sequence[float], d: Sequence[float], theta: Sequence[float],
+       joint_types: str, lower: Sequence[float] | None = None, upper: Sequence[float] | None = None,
+       home: Sequence[float] | None = None, continuous: bool = False) -> Robot:
+    """Any serial chain from its standard DH table.
+
+    Args:
+      a, alpha, d, theta: [J] the DH rows (the joint variable adds to theta
+        for a revolute joint, to d for a prismatic one).
+      joint_types: J characters, ``R`` (revolute) or ``P`` (prismatic).
+      lower, upper: [J] joint limits; default [-pi, pi] for revolute joints,
+        [0, 1] for prismatic ones.
+      home: [J] the pose every episode starts from; default 0 (the lower
+        limit where 0 lies outside the limits).
+      continuous: revolute joints wrap into [-pi, pi) instead of being
+        clipped to their limits.
+
+    Raises:
+      ValueError: lengths differ, an unknown joint type, limits out of
+        order, or a home pose outside them.
+    """
+    J = len(joint_types)
+    if J < 1 or any(c not in JOINT_TYPES for c in joint_types):
+        raise ValueError(f"joint_types must be a non-empty string of R and P, got {joint_types!r}")
+    prismatic = [c == "P" for c in joint_types]
+    lower = [0.0 if p else -np.pi for p in prismatic] if lower is None else list(lower)
+    upper = [1.0 if p else np.pi for p in prismatic] if upper is None else list(upper)
+    if home is None:
+        home = [min(max(0.0, lo), hi) for lo, hi in zip(lower, upper)]
+    home = list(home)
+    if len(home) == J and len(lower) == J and len(upper) == J and any(
+            not lo <= h <= hi for h, lo, hi in zip(home, lower, upper)):
+        raise ValueError(f"home {home} must lie within the limits [{lower}, {upper}]")
+    return make_robot(theta=theta, d=d, a=a, alpha=alpha, prismatic=prismatic, lower=lower, upper=upper,
+                      wrap=[continuous and not p for p in prismatic], home=home)
+
+
+#: The PUMA 560 in standard DH (metres, radians), from the base: the
+#: shoulder height d1 = 0.6718 and the tool at the wrist centre.
+PUMA560_DH = {"d": (0.6718, 0.0, 0.15005, 0.4318, 0.0, 0.0),
+              "a": (0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
+              "alpha": (np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0)}
+#: Its usual joint limits, in degrees.
+PUMA560_LIMITS_DEG = ((-160.0, 160.0), (-45.0, 225.0), (-225.0, 45.0), (-110.0, 170.0), (-100.0, 100.0),
+                      (-266.0, 266.0))
+
+
+def puma560() -> Robot:
+    """The PUMA 560: six revolute joints, standard DH (d = 0.6718, 0,
+    0.15005, 0.4318, 0, 0; a = 0, 0.4318, 0.0203, 0, 0, 0; alpha = pi/2, 0,
+    -pi/2, pi/2, -pi/2, 0), joints clipped to the usual limits
+    (:data:`PUMA560_LIMITS_DEG`), home q = 0. With a5 = a6 = d5 = d6 = 0 the
+    tool is the wrist centre: joints 4 to 6 orient the tool and move no
+    position."""
+    lim = np.radians(np.asarray(PUMA560_LIMITS_DEG))
+    return dh(a=PUMA560_DH["a"], alpha=PUMA560_DH["alpha"], d=PUMA560_DH["d"], theta=[0.0] * 6,
+              joint_types="RRRRRR", lower=lim[:, 0], upper=lim[:, 1], home=[0.0] * 6)
+
+
+def reach_bound(robot: Robot) -> float:
+    """An upper bound on the end effector's distance from the base: the sum
+    of every link's |a| and |d|, plus each prismatic joint's largest
+    travel."""
+    a, d = np.abs(np.asarray(robot.a, np.float64)), np.abs(np.asarray(robot.d, np.float64))
+    travel = np.maximum(np.abs(np.asarray(robot.lower, np.float64)), np.abs(np.asarray(robot.upper, np.float64)))
+    return float(np.sum(a + d) + np.sum(np.where(np.asarray(robot.prismatic), travel, 0.0)))
+
+
+ROBOTS = {"planar_3link": planar_3link, "scara": scara, "planar_chain": planar_chain, "puma560": puma560,
+          "dh": dh}

@@ -125,7 +125,7 @@ def _keys(key, n):
 
 
 def evaluate_tables(cfg: dict, q_tables, goals, chained: bool = False, tie_break: str = "first",
-                    key=None) -> Reach:
+                    key=None, record: bool = False) -> Reach:
     """Every restart's greedy policy on the same goals, in one vmapped call:
     how good the controllers of a training run are, not only the one kept.
 
@@ -134,16 +134,17 @@ def evaluate_tables(cfg: dict, q_tables, goals, chained: bool = False, tie_break
       q_tables: [R, N, S, A].
       goals: [G, 3].
       chained: each goal from where the last ended instead of from home.
+      record: also return the joint paths [R, G, max_steps + 1, J].
 
     Returns:
-      :class:`Reach` with leading axes [R, G] (no paths), numpy arrays.
+      :class:`Reach` with leading axes [R, G], numpy arrays.
     """
     spec, params = C.train_spec(cfg), C.params(cfg).env
     goals = jnp.asarray(goals, jnp.float32)
     n = goals.shape[0]
     home = params.robot.home
     q0 = home if chained else jnp.broadcast_to(home, (n, spec.env.n_joints))
-    fn = greedy.rollouts(spec, tie_break, False, chained=chained, over_tables=True)
+    fn = greedy.rollouts(spec, tie_break, record, chained=chained, over_tables=True)
     out = fn(jnp.asarray(q_tables, jnp.float32), params, goals, q0, _keys(key, n))
     return Reach(*(np.asarray(x) for x in out))
 

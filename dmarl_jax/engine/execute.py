@@ -22,7 +22,7 @@ import jax
 
 import dmarl_jax
 from dmarl_jax.engine import sharding
-from dmarl_jax.engine.plan import LANES_PER_DEVICE, ExperimentPlan, Group, Plan, _key_data, plan, run_bytes
+from dmarl_jax.engine.plan import ExperimentPlan, Group, Plan, _key_data, plan, run_bytes
 from dmarl_jax.train.lanes import make_train_batch
 from dmarl_jax.train.spec import TrainSpec
 
@@ -65,9 +65,10 @@ class MemoryStore:
 
 def _program(spec: TrainSpec, mesh):
     """The jitted chunk program: raw key data and params [B, ...] ->
-    TrainResult [B, ...], sharded over ``mesh`` on the batch axis."""
-    platform = mesh.devices.flat[0].platform
-    batch = make_train_batch(spec, lanes=LANES_PER_DEVICE.get(platform, LANES_PER_DEVICE["default"]))
+    TrainResult [B, ...], sharded over ``mesh`` on the batch axis (each
+    device's lanes as :func:`dmarl_jax.train.lanes.auto_lanes` picks them
+    for its share of the chunk)."""
+    batch = make_train_batch(spec)
 
     def program(key_data, params):
         return batch(jax.random.wrap_key_data(key_data), params)

@@ -1,6 +1,7 @@
 """A sweep's results folder before and between runs: where a new sweep may
-write, the manifest that makes it resumable, and the checks a resume must
-pass (same configs, same chunk plan, same numeric code).
+write, the manifest that makes it resumable, the checks a resume must pass
+(same configs, same chunk plan, same numeric code), reading a finished
+folder back, and merging the folders of a sweep split into shards.
 
 The files themselves are written by :mod:`dmarl_jax.engine.store`.
 """
@@ -11,11 +12,13 @@ import datetime as dt
 import difflib
 from pathlib import Path
 
+import numpy as np
+
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
 from dmarl_jax.engine import store
 from dmarl_jax.engine.execute import ExperimentResult, code_fingerprint
-from dmarl_jax.engine.plan import Plan
+from dmarl_jax.engine.plan import Plan, shard_of
 
 MANIFEST_VERSION = 1
 
@@ -49,7 +52,27 @@ def manifest(p: Plan) -> dict:
                         for e in p.experiments],
         "chunks": p.n_chunks,
         "estimate": p.estimate,
+        "shard": shard_text(p.experiments[0].shard) if p.experiments else None,
     }
+
+
+def shard_text(shard: tuple | None) -> str | None:
+    """``"K/N"`` of a shard, None for a whole sweep."""
+    return None if shard is None else f"{shard[0]}/{shard[1]}"
+
+
+def parse_shard(text: str | None) -> tuple | None:
+    """``"K/N"`` as (K, N), 0 <= K < N.
+
+    Raises:
+      FolderError: not of that form.
+    """
+    if text is None:
+        return None
+    k, _, n = str(text).partition("/")
+    if not (k.isdigit() and n.isdigit() and 0 <= int(k) < int(n)):
+        raise FolderError(f"--shard {text!r}: expected K/N with 0 <= K < N, e.g. --shard 0/4")
+    return int(k), int(n)
 
 
 def read_manifest(out: Path) -> dict:
@@ -70,6 +93,16 @@ def read_manifest(out: Path) -> dict:
 def config_paths(out: Path, m: dict) -> list[str]:
     """The configs a resumed sweep runs: those saved in its folder."""
     return [str(out / e["config"]) for e in m["experiments"]]
+
+
+def stored_shard(m: dict, asked: tuple | None, out: Path) -> tuple | None:
+    """The shard a resumed sweep runs: its manifest's (a different --shard
+    is refused)."""
+    stored = parse_shard(m.get("shard"))
+    if asked is not None and asked != stored:
+        raise FolderError(f"--resume {out}: the sweep runs shard {shard_text(stored) or 'all'}, not "
+                          f"{shard_text(asked)}; resume it without --shard")
+    return stored
 
 
 def stored_chunk_runs(m: dict) -> dict:
@@ -134,21 +167,77 @@ def first_difference(a: str, b: str) -> str:
 def load_experiments(folder) -> list[ExperimentResult]:
     """The experiments of a complete results folder (``python -m
     dmarl_jax.sweep --out DIR``): each experiment's config from
-    ``<name>.toml``, its arrays from results.npz.
+    ``<name>.toml``, its arrays from results.npz (a shard's settings only,
+    for a folder of one shard: its ``meta["shard"]``).
 
     Raises:
-      store.IncompleteResultsError: the sweep has not finished.
+      store.ResultsError: the sweep has not finished, or a file is damaged.
     """
     folder = Path(folder)
     loaded = store.load(folder)
+    shard = parse_shard(loaded["meta"].get("shard"))
     out = []
     for exp in loaded["meta"]["experiments"]:
         name = exp["name"]
         cfg = C.load(folder / f"{name}.toml")
         prefix = f"{name}."
         arrays = {k[len(prefix):]: v for k, v in loaded["arrays"].items() if k.startswith(prefix)}
-        out.append(ExperimentResult(cfg=cfg, overrides=grids.expand(cfg), arrays=arrays,
+        out.append(ExperimentResult(cfg=cfg, overrides=shard_of(grids.expand(cfg), shard), arrays=arrays,
                                     compile_s=float(exp.get("compile_s", 0.0)),
                                     run_s=float(exp.get("run_s", 0.0)),
                                     run_steps=int(exp.get("run_steps", 0))))
     return out
+
+
+def merge(folders) -> tuple[list[ExperimentResult], list[str]]:
+    """The experiments of complete shard folders (``--shard K/N``, every K
+    once, the same configs) put back together, settings in their sweep's
+    order: the arrays one unsharded sweep gives, since a run's numbers do
+    not depend on the other settings.
+
+    Returns:
+      (experiments, the shards as ``K/N``).
+    Raises:
+      FolderError: a folder is not a shard, shards are missing or repeated,
+        or the configs differ.
+    """
+    parts = []
+    for f in map(Path, folders):
+        try:
+            shard = parse_shard(store.load(f)["meta"].get("shard"))
+        except store.ResultsError as err:
+            raise FolderError(f"--merge: {err}") from None
+        if shard is None:
+            raise FolderError(f"--merge: {f} holds a whole sweep, not a shard (--shard K/N)")
+        parts.append((shard, f, load_experiments(f)))
+    n = {s[1] for s, _, _ in parts}
+    ks = sorted(s[0] for s, _, _ in parts)
+    if len(n) != 1 or ks != list(range(next(iter(n)))):
+        raise FolderError(f"--merge: the shards are {[shard_text(s) for s, _, _ in parts]}; allowed: each of "
+                          f"0/N to N-1/N once, for one N")
+    N = next(iter(n))
+    parts.sort(key=lambda t: t[0][0])
+    merged = []
+    for e, first in enumerate(parts[0][2]):
+        name = first.cfg["experiment"]["name"]
+        text = C.dumps(first.cfg)
+        results = []
+        for shard, f, exps in parts:
+            if e >= len(exps) or C.dumps(exps[e].cfg) != text:
+                raise FolderError(f"--merge: {f}'s experiment {name} has another config than "
+                                  f"{parts[0][1]}'s; shards of one sweep share their configs")
+            results.append(exps[e])
+        full = grids.expand(first.cfg)
+        keys = [k for k in first.arrays if all(k in r.arrays and r.arrays[k].shape[1:] == first.arrays[k].shape[1:]
+                                               for r in results)]
+        arrays = {}
+        for k in keys:
+            a = np.empty((len(full),) + first.arrays[k].shape[1:], first.arrays[k].dtype)
+            for r_k, r in enumerate(results):
+                a[r_k::N] = r.arrays[k]
+            arrays[k] = a
+        merged.append(ExperimentResult(cfg=first.cfg, overrides=full, arrays=arrays,
+                                       compile_s=sum(r.compile_s for r in results),
+                                       run_s=sum(r.run_s for r in results),
+                                       run_steps=sum(r.run_steps for r in results)))
+    return merged, [shard_text(s) for s, _, _ in parts]

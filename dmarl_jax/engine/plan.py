@@ -37,12 +37,6 @@ TRACE_LAST = 4
 #: as long as its slowest run, so a chunk's cost grows with its size while
 #: the vectorisation gain has flattened out. Accelerators want wide batches.
 CHUNK_RUNS_PER_DEVICE = {"cpu": 1024, "default": 4096}
-# Vector lanes per device (train.make_train_batch(lanes=...)): on a CPU a
-# chunk's runs share 64 lanes, a lane that finishes its run starts the next
-# one, so fast runs do not leave lanes idle while the slowest finishes (one
-# lane per run idled ~40% of the loop's slots; bench/throughput.py).
-# Accelerators keep one lane per run.
-LANES_PER_DEVICE = {"cpu": 64, "default": None}
 #: Run-steps per second per device assumed when bounding a sweep's time
 #: before it starts: a conservative figure for one CPU core on the planar
 #: arm (bench/sweep_scale.py measures the real one).
@@ -83,9 +77,20 @@ def stack_params(param_list, restarts: int) -> Params:
 
 # -- settings and plans --------------------------------------------------------
 
-def setting_configs(cfg: dict) -> tuple[list[dict], list[dict]]:
-    """(overrides, configs) of every setting of a config's sweep."""
-    overrides = grids.expand(cfg)
+def shard_of(overrides: list, shard: tuple | None) -> list:
+    """The settings of shard ``(k, n)``: every n-th one from the k-th (all
+    of them for None). A run's numbers do not depend on the other settings,
+    so shards computed apart and merged equal one sweep."""
+    if shard is None:
+        return list(overrides)
+    k, n = shard
+    return [ov for i, ov in enumerate(overrides) if i % n == k]
+
+
+def setting_configs(cfg: dict, shard: tuple | None = None) -> tuple[list[dict], list[dict]]:
+    """(overrides, configs) of every setting of a config's sweep (of one
+    shard of it, see :func:`shard_of`)."""
+    overrides = shard_of(grids.expand(cfg), shard)
     # All of a setting's values at once: a setting may change the robot and
     # its per-joint lists together.
     configs = [C.with_overrides(cfg, ov, source=f"sweep setting {i}") if ov else cfg
@@ -112,8 +117,6 @@ def config_hash(cfg: dict, trace_episodes=(), return_q=False) -> str:
         c["sweep"] = {k: v for k, v in c["sweep"].items() if k not in grids.ENGINE_KEYS}
     text = C.dumps(c) + json.dumps({"trace": list(trace_episodes), "return_q": bool(return_q)})
     return hashlib.sha256(text.encode()).hexdigest()
-
-
 
 
 def _tree_bytes(tree) -> int:
@@ -211,7 +214,8 @@ class Group:
 
 @dataclasses.dataclass
 class ExperimentPlan:
-    """One config's settings, their groups, and what is recorded."""
+    """One config's settings (one shard of them), their groups, and what is
+    recorded."""
 
     cfg: dict
     overrides: list
@@ -220,6 +224,7 @@ class ExperimentPlan:
     trace_episodes: tuple
     return_q: bool
     hash: str
+    shard: tuple | None = None
 
     @property
     def name(self) -> str:
@@ -249,6 +254,8 @@ class Plan:
         h = hashlib.sha256()
         for e in self.experiments:
             h.update(e.hash.encode())
+            if e.shard is not None:
+                h.update(f"shard {e.shard[0]}/{e.shard[1]}".encode())
             for g in e.groups:
                 h.update(f"{g.index}:{g.chunk_runs}:{g.settings}".encode())
         return h.hexdigest()[:16]
@@ -284,7 +291,7 @@ def _gib(b) -> str:
 def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | None = None,
          memory_gb: float | None = None, max_hours: float | None = None, force: bool = False,
          return_q: bool = False, trace_episodes: tuple | None = None,
-         chunk_runs_of: dict | None = None) -> Plan:
+         chunk_runs_of: dict | None = None, shard: tuple | None = None) -> Plan:
     """Plans the chunks of one or more configs.
 
     Args:
@@ -307,6 +314,8 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
         each config's :func:`traces`.
       chunk_runs_of: ``{"<experiment>-<group>": chunk_runs}`` to reproduce
         a stored plan (resume).
+      shard: ``(k, n)``: plan only shard k of n of every config's settings
+        (:func:`shard_of`).
 
     Raises:
       PlanError: refused, with the estimate.
@@ -322,7 +331,10 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
     max_chunk_device = 0
     for cfg in cfgs:
         sweep = cfg.get("sweep") or {}
-        overrides, configs = setting_configs(cfg)
+        overrides, configs = setting_configs(cfg, shard)
+        if not overrides:
+            raise PlanError(f"{cfg['experiment']['name']}: shard {shard[0]}/{shard[1]} holds none of its "
+                            f"{grids.count(cfg)} settings; allowed: at most {grids.count(cfg)} shards")
         K = cfg["experiment"]["episodes"]
         tr = traces(cfg) if trace_episodes is None else tuple(t for t in trace_episodes if t < K)
         R = cfg["experiment"]["restarts"]
@@ -368,7 +380,7 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
             host_bytes += runs * cost["output"]
         experiments.append(ExperimentPlan(
             cfg=cfg, overrides=overrides, configs=configs, groups=groups, trace_episodes=tr,
-            return_q=return_q, hash=config_hash(cfg, tr, return_q)))
+            return_q=return_q, hash=config_hash(cfg, tr, return_q), shard=shard))
     limit_h = max_hours
     if limit_h is None:
         limit_h = min((c.get("sweep") or {}).get("max_hours", DEFAULT_MAX_HOURS) for c in cfgs)

@@ -52,15 +52,90 @@ def configure_cpu_devices(n: int) -> bool:
     return True
 
 
-def initialize_distributed(**kwargs) -> None:
-    """Starts a multi-host run (one process per host) with
-    ``jax.distributed.initialize``; afterwards jax.devices() lists every
-    host's devices and the mesh spans all of them. Arguments are passed on
-    (coordinator_address, num_processes, process_id); on Cloud TPU and under
-    SLURM or Open MPI JAX finds them itself."""
+class DistributedError(ValueError):
+    """A multi-process start cannot go ahead (one line: what is missing or
+    inconsistent)."""
+
+
+#: The environment variables a plain-hosts start reads where a flag is not given.
+DISTRIBUTED_ENV = {"coordinator": "JAX_COORDINATOR_ADDRESS", "num_processes": "JAX_NUM_PROCESSES",
+                   "process_id": "JAX_PROCESS_ID"}
+#: Seconds after which a process that sends no heartbeat is taken as dead and
+#: the run stops (jax.distributed.initialize's heartbeat_timeout_seconds),
+#: and for which the first connection to the coordinator is retried.
+DEFAULT_TIMEOUT_S = 60
+
+
+def distributed_settings(coordinator=None, num_processes=None, process_id=None, environ=None) -> dict:
+    """The arguments of :func:`jax.distributed.initialize`: each of the
+    three from its flag, else from its environment variable
+    (:data:`DISTRIBUTED_ENV`); none at all leaves them to JAX's own cluster
+    detection (SLURM, Open MPI, Cloud TPU).
+
+    Raises:
+      DistributedError: some but not all three given, or a value that is
+        not ``HOST:PORT`` / an integer / a process id below the count.
+    """
+    environ = os.environ if environ is None else environ
+    given = {"coordinator": coordinator, "num_processes": num_processes, "process_id": process_id}
+    got = {k: (v if v is not None else environ.get(DISTRIBUTED_ENV[k])) for k, v in given.items()}
+    got = {k: v for k, v in got.items() if v not in (None, "")}
+    if not got:
+        return {}
+    missing = [k for k in DISTRIBUTED_ENV if k not in got]
+    if missing:
+        names = ", ".join(f"--{k.replace('_', '-')} (or {DISTRIBUTED_ENV[k]})" for k in missing)
+        raise DistributedError(f"--distributed: {names} missing; give all three of --coordinator HOST:PORT, "
+                               f"--num-processes N and --process-id I (or their variables), or none to let JAX "
+                               f"detect the cluster")
+    host, _, port = str(got["coordinator"]).rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise DistributedError(f"--distributed: the coordinator must be HOST:PORT, got {got['coordinator']!r}")
+    try:
+        n, i = int(got["num_processes"]), int(got["process_id"])
+    except (TypeError, ValueError):
+        raise DistributedError(f"--distributed: the process count and id must be integers, got "
+                               f"{got['num_processes']!r} and {got['process_id']!r}") from None
+    if n < 1 or not 0 <= i < n:
+        raise DistributedError(f"--distributed: process id {i} is not one of the {n} processes (0 to {n - 1})")
+    return {"coordinator_address": f"{host}:{port}", "num_processes": n, "process_id": i}
+
+
+def initialize_distributed(settings: dict, timeout_s: int = DEFAULT_TIMEOUT_S) -> None:
+    """Starts a multi-process run with ``jax.distributed.initialize`` (its
+    arguments from :func:`distributed_settings`; empty: JAX detects the
+    cluster); afterwards jax.devices() lists every process's devices and
+    the mesh spans them all. CPU collectives go through gloo, so that
+    cross-process gathers work on CPU backends. A process that stops
+    sending heartbeats for ``timeout_s`` seconds is taken as dead, and the
+    others stop with an error instead of waiting for it.
+
+    Raises:
+      DistributedError: the coordinator cannot be reached or JAX cannot
+        detect a cluster (one line).
+    """
     import jax  # noqa: PLC0415
 
-    jax.distributed.initialize(**kwargs)
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    try:
+        jax.distributed.initialize(**settings, initialization_timeout=int(timeout_s),
+                                   heartbeat_timeout_seconds=int(timeout_s))
+    except (RuntimeError, ValueError) as err:
+        text = " ".join(str(err).split())[:300]
+        raise DistributedError(f"--distributed: jax.distributed.initialize failed: {text}") from None
+
+
+def agree(ok: bool) -> bool:
+    """Whether every process of a multi-process run is ready (True in a
+    single process): each contributes ``ok``, all learn the result, so that
+    no process starts the sharded calls while another has stopped."""
+    import jax  # noqa: PLC0415
+
+    if jax.process_count() == 1:
+        return ok
+    from jax.experimental import multihost_utils  # noqa: PLC0415
+
+    return bool(np.all(multihost_utils.process_allgather(np.int32(ok))))
 
 
 def batch_mesh(n_devices: int | None = None):

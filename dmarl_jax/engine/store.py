@@ -39,9 +39,17 @@ import dmarl_jax
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Writes ``data`` to ``path`` so that a reader sees the old file or the
     complete new one, never a part: a temporary file in the same folder,
-    flushed to disk, then renamed over the target."""
+    flushed to disk, then renamed over the target. The folder is created if
+    its parent exists.
+
+    Raises:
+      OSError: the write failed (no space, no permission, the folder gone);
+        the old file, if any, is left as it was.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    # The folder itself, not its parents: a results folder removed while a
+    # sweep runs is an error, not something to create again.
+    path.parent.mkdir(exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         # mkstemp makes the file private (0600); a results file gets the

@@ -32,11 +32,10 @@ from matplotlib.ticker import MaxNLocator
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
-from dmarl_jax.core import kinematics
+from dmarl_jax.core import kinematics, robots
 from dmarl_jax.core.robots import Robot
 from dmarl_jax.engine import store
 from dmarl_jax.engine.execute import ExperimentResult
-from dmarl_jax.engine.plan import setting_configs
 from dmarl_jax.report import metrics
 from dmarl_jax.report.tables import ranked, summaries, value_text
 
@@ -223,9 +222,11 @@ def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None 
     all_pts = [arm_points(robot, p[0]) for p in paths[:1] if len(p)]
     all_pts += [arm_points(robot, e) for e in ends if e is not None]
     pedestal = 0.0
+    # Margins in units of the arm's size (1 on the paper's 40-unit SCARA).
+    unit = max(robots.reach_bound(robot), 1e-6) / 40.0
     if not planar:
         zs = np.concatenate([p[:, 2] for p in all_pts] + [trace_goal[:, 2]])
-        pedestal = float(zs.min()) - 0.25 * max(1.0, float(np.ptp(zs)) + 4.0)
+        pedestal = float(zs.min()) - 0.25 * max(unit, float(np.ptp(zs)) + 4.0 * unit)
     ee_all: list[np.ndarray] = []
     if paths and len(paths[0]):
         _draw_arm(ax, arm_points(robot, paths[0][0]), planar, color="gray", alpha=0.45,
@@ -252,7 +253,7 @@ def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None 
         else:
             ax.plot(ee[:, 0], ee[:, 1], ee[:, 2], "-", color=c, lw=1.2, label=label)
             ax.plot([goal[0]], [goal[1]], [goal[2]], "*", color=c, ms=14, mec="black", mew=0.6)
-            ax.text(goal[0], goal[1], goal[2] + 0.3, str(i + 1), fontsize=9)
+            ax.text(goal[0], goal[1], goal[2] + 0.3 * unit, str(i + 1), fontsize=9)
         _draw_arm(ax, arm_points(robot, path[-1]), planar, color=c, alpha=0.9, pedestal=pedestal)
     reach = float(np.sum(np.abs(np.asarray(robot.a))))
     if planar:
@@ -271,11 +272,11 @@ def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None 
         ax.set_zlabel("z")
         pts = np.concatenate(all_pts + ee_all + [trace_goal])
         lo, hi = pts.min(axis=0), pts.max(axis=0)
-        ax.set_xlim(min(lo[0], 0) - 2, hi[0] + 2)
-        ax.set_ylim(min(lo[1], 0) - 2, hi[1] + 2)
-        ax.set_zlim(pedestal, max(hi[2], 0) + 1)
-        span = np.array([hi[0] - min(lo[0], 0) + 4, hi[1] - min(lo[1], 0) + 4, 0.0])
-        span[2] = max(hi[2], 0) + 1 - pedestal
+        ax.set_xlim(min(lo[0], 0) - 2 * unit, hi[0] + 2 * unit)
+        ax.set_ylim(min(lo[1], 0) - 2 * unit, hi[1] + 2 * unit)
+        ax.set_zlim(pedestal, max(hi[2], 0) + unit)
+        span = np.array([hi[0] - min(lo[0], 0) + 4 * unit, hi[1] - min(lo[1], 0) + 4 * unit, 0.0])
+        span[2] = max(hi[2], 0) + unit - pedestal
         ax.set_box_aspect(tuple(np.maximum(span / span.max(), 0.25)))
         ax.view_init(elev=view[0], azim=view[1])
         ax.zaxis.set_major_locator(MaxNLocator(3))
@@ -553,7 +554,8 @@ def animate_arm(robot: Robot, paths, goals, out_path, *, tolerance: float | None
     FigureCanvasAgg(fig)
     ax = fig.add_subplot() if planar else fig.add_subplot(projection="3d")
     bounds = np.concatenate([pts_all.reshape(-1, 3), goals])
-    lo, hi = bounds.min(axis=0) - 2, bounds.max(axis=0) + 2
+    pad = 2.0 * max(robots.reach_bound(robot), 1e-6) / 40.0  # 2 on the paper's 40-unit SCARA
+    lo, hi = bounds.min(axis=0) - pad, bounds.max(axis=0) + pad
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     if planar:
@@ -655,8 +657,7 @@ def write_paper_figures(out_dir, experiment_results, trace_episodes: Sequence[in
         robot_name = cfg["robot"]["name"]
         head = cfg["metrics"]["definition"]
         i = _figure_setting(res)
-        _, configs = setting_configs(cfg)
-        scfg = configs[i]
+        scfg = C.with_overrides(cfg, res.overrides[i]) if res.overrides[i] else cfg
         a = res.arrays
         steps, success = a["steps"][i], a["success"][i]
         R, K = steps.shape
@@ -729,6 +730,7 @@ def write_sweep_figures(out_dir, res: ExperimentResult, dpi: int = 100) -> list[
       the paths written.
     """
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     cfg = res.cfg
     name, head, K = cfg["experiment"]["name"], cfg["metrics"]["definition"], cfg["experiment"]["episodes"]
     sweep = cfg.get("sweep") or {}

@@ -183,3 +183,58 @@ def summarize(success, steps, definition: str = DEFAULT_DEFINITION, last: int = 
         "final_success_rate": float(tail_s.mean()),
         "final_steps": final_steps,
     }
+
+
+# -- the zigzag near the goal (paper Sec. 5.1) ------------------------------------
+
+def _valid_steps(positions: np.ndarray) -> np.ndarray:
+    """[..., L] True where a NaN-padded path [..., L, 3] has a position."""
+    return ~np.any(np.isnan(positions), axis=-1)
+
+
+def path_ratio(positions, goal, tolerance) -> np.ndarray:
+    r"""Path length of the end effector over the shortest path that reaches
+    the goal's tolerance ball:
+
+    .. math:: \rho = \sum_t \|p_{t+1} - p_t\| \,/\, \max(\|p_0 - g\| - \mathrm{tol}, \mathrm{tol})
+
+    1 for a straight path (up to the last step's overshoot into the ball);
+    the zigzag the paper describes (each agent sees only the sign of the
+    Cartesian error, which flips whenever the tip crosses the goal's x or y)
+    raises it. The denominator is floored at the tolerance so that an
+    episode starting next to the goal does not divide by ~0.
+
+    Args:
+      positions: [..., L, 3] end-effector path, NaN after the episode's end.
+      goal: [..., 3].
+      tolerance: the success radius.
+
+    Returns:
+      [...] float64 ratios.
+    """
+    p = np.asarray(positions, np.float64)
+    ok = _valid_steps(p)
+    seg = np.linalg.norm(np.diff(p, axis=-2), axis=-1)
+    length = np.sum(np.where(ok[..., 1:] & ok[..., :-1], seg, 0.0), axis=-1)
+    d0 = np.linalg.norm(p[..., 0, :] - np.asarray(goal, np.float64), axis=-1)
+    return length / np.maximum(d0 - tolerance, tolerance)
+
+
+def sign_flips(positions, goal) -> np.ndarray:
+    """Times the goal reaching index changes because the sign of the error
+    on one axis flips (below to above the goal, or back), summed over the
+    axes: the tip crossing the goal's x, y or z. A path that approaches the
+    goal monotonically flips at most once per axis.
+
+    Args:
+      positions: [..., L, 3] end-effector path, NaN after the episode's end.
+      goal: [..., 3].
+
+    Returns:
+      [...] int flips per path.
+    """
+    p = np.asarray(positions, np.float64)
+    ok = _valid_steps(p)
+    s = np.sign(np.asarray(goal, np.float64)[..., None, :] - p)  # [..., L, 3]
+    flip = (s[..., 1:, :] * s[..., :-1, :] < 0) & (ok[..., 1:] & ok[..., :-1])[..., None]
+    return np.sum(flip, axis=(-2, -1))

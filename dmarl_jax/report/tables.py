@@ -85,8 +85,8 @@ def print_table(all_results: list[ExperimentResult], file=None, top: int = 10):
     file = file or sys.stdout
     single = [r for r in all_results if len(r.overrides) == 1]
     if single:
-        hdr = (f"{'robot':<13} {'protocol':<24} {'definition':<19} {'mean':>6} {'median':>6} {'best':>5} "
-               f"{'conv.':>6} {'95% CI':>13} {'paper mean':>10} {'paper best':>10}")
+        hdr = (f"{'robot':<13} {'protocol':<24} {'definition':<19} {'runs':>5} {'mean':>6} {'median':>6} "
+               f"{'best':>5} {'conv.':>6} {'95% CI':>13} {'final':>6} {'paper mean':>10} {'paper best':>10}")
         print(hdr, file=file)
         print("-" * len(hdr), file=file)
         for res in single:
@@ -97,14 +97,15 @@ def print_table(all_results: list[ExperimentResult], file=None, top: int = 10):
             for d in [head] + [d for d in metrics.DEFINITIONS if d != head]:
                 s = summaries(res, d)[0]
                 ci = f"[{fmt(s['ci_low'])}, {fmt(s['ci_high'])}]"
-                print(f"{robot:<13} {cfg['experiment']['name'][-24:]:<24} {d:<19} {fmt(s['mean']):>6} "
-                      f"{fmt(s['median']):>6} {s['best'] if s['best'] >= 0 else '-':>5} "
-                      f"{s['converged']:>6.2f} {ci:>13} {paper['mean']:>10} {paper['best']:>10}", file=file)
+                print(f"{robot:<13} {cfg['experiment']['name'][-24:]:<24} {d:<19} {s['runs']:>5} "
+                      f"{fmt(s['mean']):>6} {fmt(s['median']):>6} {s['best'] if s['best'] >= 0 else '-':>5} "
+                      f"{s['converged']:>6.2f} {ci:>13} {s['final_success_rate']:>6.2f} {paper['mean']:>10} "
+                      f"{paper['best']:>10}", file=file)
     for res in all_results:
         if len(res.overrides) > 1:
             print_ranking(res, file=file, top=top)
-    print("mean/median/best/CI over the runs that converged; conv. = fraction of runs that converged.",
-          file=file)
+    print("mean/median/best/CI over the runs that converged; conv. = fraction of runs that converged; "
+          "final = success rate over the last 10 episodes.", file=file)
     for d in dict.fromkeys(r.cfg["metrics"]["definition"] for r in all_results):
         print(f"headline definition {d}: {metrics.DEFINITIONS[d].text}", file=file)
 

@@ -54,11 +54,39 @@ def params_layout(params: Params) -> Params:
     return jax.tree.map(_to_last, params)
 
 
-def make_train_batch(spec: TrainSpec, lanes: int | None = None):
+#: Lanes of a CPU device's loop (:func:`auto_lanes`): with fewer lanes than
+#: runs a lane that finishes starts the next run, and the loop's fixed cost
+#: per iteration is shared by more lanes the wider it is; but the wider it
+#: is, the more lanes idle while the batch's last runs finish.
+CPU_LANES = 64
+#: On a device that is the process's only one, from this many runs on, the
+#: wider loop (planar protocol, 2-core CPU, programs alternated in one
+#: process: at B = 10,000, 128 lanes ran 4.7-5.1e6 run-steps/s, 64 lanes
+#: 4.4-4.8e6 and 256 lanes 3.1-3.5e6; at B = 1,000, 64 lanes were the
+#: fastest).
+CPU_WIDE_LANES, CPU_WIDE_MIN_RUNS = 128, 4096
+
+
+def auto_lanes(n_runs: int, platform: str, n_devices: int) -> int | None:
+    """The lane count ``make_train_batch`` picks (None: one lane per run),
+    from crossovers measured with bench/throughput.py on a 2-core CPU
+    (docs/performance.md): accelerators run one lane per run; a CPU device
+    runs :data:`CPU_LANES` lanes, or :data:`CPU_WIDE_LANES` when it is the
+    only device and has at least :data:`CPU_WIDE_MIN_RUNS` runs."""
+    if platform != "cpu" or n_runs <= CPU_LANES:
+        return None
+    if n_devices == 1 and n_runs >= CPU_WIDE_MIN_RUNS:
+        return CPU_WIDE_LANES
+    return CPU_LANES
+
+
+def make_train_batch(spec: TrainSpec, lanes: int | None | str = "auto"):
     """Returns ``train_batch(keys [N], params [N, ...]) -> TrainResult [N]``.
 
     Runs advance one step per iteration of a single ``while_loop``, on
-    ``lanes`` vector lanes (default: one lane per run). A run that ends an
+    ``lanes`` vector lanes: ``"auto"`` (default) picks them from the batch
+    size, the platform and the device count (:func:`auto_lanes`); None is
+    one lane per run. A run that ends an
     episode starts its next one at its next iteration; a run that has its K
     episodes is frozen (its updates are dropped, never written as a masked
     copy of its tables). With one lane per run the loop stops when every run
@@ -141,9 +169,10 @@ def make_train_batch(spec: TrainSpec, lanes: int | None = None):
             # the run twice keeps its numbers bit-identical to any batch.
             pair = jax.tree.map(lambda x: jnp.concatenate([x, x]), (keys, params))
             return jax.tree.map(lambda x: x[:1], run_all(*pair))
-        if lanes is None or lanes >= N:
+        L = auto_lanes(N, jax.default_backend(), jax.device_count()) if lanes == "auto" else lanes
+        if L is None or L >= N:
             return run_all(keys, params)
-        return run_lanes(keys, params, max(int(lanes), 2))
+        return run_lanes(keys, params, max(int(L), 2))
 
     return train_batch
 

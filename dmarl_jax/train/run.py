@@ -65,6 +65,7 @@ def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
     N, S, A = spec.table_shape
     n_trace = len(spec.trace_episodes)
     goals, epsilon, alpha = tables
+    episodes = jnp.concatenate([goals, epsilon[:, None], alpha[:, None]], axis=-1)
     init_extra = spec.learner.init_extra
     return RunState(
         key=key, n=jnp.zeros((), jnp.int32), fresh=jnp.ones((), bool),
@@ -76,10 +77,7 @@ def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
         extra=(init_extra((N, S, A), params.agent) if init_extra is not None
                else jnp.zeros((0,), jnp.float32)),
         d_prev=jnp.zeros((1 if spec.shaping else 0,), jnp.float32),
-        goals=goals, epsilon=epsilon, alpha=alpha,
-        steps=jnp.zeros((K,), jnp.int32), success=jnp.zeros((K,), bool),
-        returns=jnp.zeros((K,), jnp.float32),
-        final_distance=jnp.zeros((K,), jnp.float32), start_distance=jnp.zeros((K,), jnp.float32),
+        episodes=episodes, logs=jnp.zeros((K, 4), jnp.float32), start_distance=jnp.zeros((K,), jnp.float32),
         trace_q=jnp.full((n_trace, spec.env.max_steps + 1, J), jnp.nan, jnp.float32),
         trace_goal=jnp.full((n_trace, 3), jnp.nan, jnp.float32),
     )
@@ -116,11 +114,12 @@ def make_step(spec: TrainSpec):
         fresh = st.fresh
         words = draw_words(st.key, st.n, spec.words_per_step)
         ep_c = jnp.minimum(st.ep, K - 1)
-        eps, alpha = st.epsilon[ep_c], st.alpha[ep_c]
+        episode = st.episodes[ep_c]
+        eps, alpha = episode[3], episode[4]
 
         # The env's step, or (fresh) the start of episode ep towards its goal.
         obs_env, env_new, r, reached, truncated, info = env.autostep(
-            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, st.goals[ep_c])
+            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, episode[:3])
         dist = info["distance"]
         term = reached & active
         trunc = truncated & active
@@ -156,10 +155,8 @@ def make_step(spec: TrainSpec):
         ended = term | trunc
         ret = st.ret + jnp.where(is_step, r, 0.0)
         log_idx = jnp.where(ended, st.ep, K)
-        steps = st.steps.at[log_idx].set(env_new.t, mode="drop")
-        success = st.success.at[log_idx].set(term, mode="drop")
-        returns = st.returns.at[log_idx].set(ret, mode="drop")
-        final_distance = st.final_distance.at[log_idx].set(dist, mode="drop")
+        logs = st.logs.at[log_idx].set(
+            jnp.stack([env_new.t.astype(jnp.float32), term.astype(jnp.float32), ret, dist]), mode="drop")
         start_distance = st.start_distance.at[jnp.where(active & fresh, st.ep, K)].set(
             dist, mode="drop")
 
@@ -180,8 +177,7 @@ def make_step(spec: TrainSpec):
             ret=keep(jnp.where(ended, 0.0, ret), st.ret),
             q=q, extra=extra,
             d_prev=keep(jnp.reshape(dist, (1,)), st.d_prev) if spec.shaping else st.d_prev,
-            steps=steps, success=success, returns=returns,
-            final_distance=final_distance, start_distance=start_distance,
+            logs=logs, start_distance=start_distance,
             trace_q=trace_q, trace_goal=trace_goal,
         )
 
@@ -191,9 +187,10 @@ def make_step(spec: TrainSpec):
 def result(spec: TrainSpec, st: RunState) -> TrainResult:
     """The outputs of a finished run's state."""
     q = st.q if spec.return_q else jnp.zeros(st.q.shape[:-3] + (0,), jnp.float32)
+    steps = st.logs[..., 0].astype(jnp.int32)
     return TrainResult(
-        steps=st.steps, success=st.success, returns=st.returns,
-        final_distance=st.final_distance, start_distance=st.start_distance,
-        total_steps=jnp.sum(st.steps, axis=-1), q_tables=q, trace_q=st.trace_q,
+        steps=steps, success=st.logs[..., 1] > 0, returns=st.logs[..., 2],
+        final_distance=st.logs[..., 3], start_distance=st.start_distance,
+        total_steps=jnp.sum(steps, axis=-1), q_tables=q, trace_q=st.trace_q,
         trace_goal=st.trace_goal,
     )

@@ -129,13 +129,13 @@ class RunState(NamedTuple):
     q: jnp.ndarray  # [N, S, A] float32
     extra: jnp.ndarray  # the learner's extra table [N, S, A] (lenient temperatures); otherwise [0]
     d_prev: jnp.ndarray  # shaping: [1] float32 distance before the step; otherwise [0]
-    goals: jnp.ndarray  # [K, 3] float32 goal of every episode
-    epsilon: jnp.ndarray  # [K] float32 epsilon of every episode
-    alpha: jnp.ndarray  # [K] float32 learning rate of every episode
-    steps: jnp.ndarray  # [K] int32
-    success: jnp.ndarray  # [K] bool
-    returns: jnp.ndarray  # [K] float32
-    final_distance: jnp.ndarray  # [K] float32
+    # [K, 5] float32 of every episode: its goal (x, y, z), epsilon and
+    # learning rate (one row gathered per iteration).
+    episodes: jnp.ndarray
+    # [K, 4] float32 per-episode logs: steps, success (0 or 1), return and
+    # final distance (one row written per episode; the schema bounds
+    # env.max_steps by 10^7, so a step count is exact in float32).
+    logs: jnp.ndarray
     start_distance: jnp.ndarray  # [K] float32
     trace_q: jnp.ndarray  # [T, max_steps + 1, J] float32
     trace_goal: jnp.ndarray  # [T, 3] float32

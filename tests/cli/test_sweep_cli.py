@@ -288,3 +288,69 @@ def test_a_random_sweep_is_reproducible_seeded_and_resumable(tmp_path, monkeypat
     assert [r["agent.alpha"] for r in b["summary"]] == alphas
     assert_same(b["arrays"], a["arrays"])
     capsys.readouterr()
+
+
+def test_io_failures_are_one_line_and_leave_a_resumable_folder(tmp_path, monkeypatch, capsys):
+    import errno  # noqa: PLC0415
+    import shutil  # noqa: PLC0415
+
+    out = tmp_path / "full"
+    real = store.atomic_save_npz
+    saved = []
+
+    def fill_up(path, arrays, compress=False):
+        if len(saved) == 2:  # the third chunk finds the disk full
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        saved.append(path)
+        return real(path, arrays, compress)
+
+    monkeypatch.setattr(store, "atomic_save_npz", fill_up)
+    assert main("--config", SMOKE, "--chunk-runs", "4", "--out", out, "--quiet") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: cannot write ") and "No space left on device" in err[0]
+    assert f"--resume {out}" in err[0] and "Traceback" not in err[0]
+    assert len(list((out / "chunks").glob("*.npz"))) == 2 and not store.is_complete(out)
+    monkeypatch.setattr(store, "atomic_save_npz", real)
+    assert main("--resume", out, "--quiet") == 0
+    assert_same(store.load(out)["arrays"], {f"smoke.{k}": v for k, v in
+                                            execute.run_experiment(C.load(SMOKE), chunk_runs=4).arrays.items()})
+    # A folder removed while the sweep runs stops it too (it is not created again).
+    gone = tmp_path / "gone"
+    removed = []
+
+    def remove_then_save(path, arrays, compress=False):
+        if not removed:
+            shutil.rmtree(gone)
+            removed.append(1)
+        return real(path, arrays, compress)
+
+    monkeypatch.setattr(store, "atomic_save_npz", remove_then_save)
+    capsys.readouterr()
+    assert main("--config", SMOKE, "--chunk-runs", "4", "--out", gone, "--quiet") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write" in err[0] and not gone.exists()
+
+
+def test_shards_merged_equal_one_sweep(tmp_path, capsys):
+    assert main("--config", SMOKE, "--chunk-runs", "4", "--out", tmp_path / "whole", "--quiet") == 0
+    for k in range(3):  # 4 settings in 3 shards: 2, 1 and 1 settings
+        assert main("--config", SMOKE, "--chunk-runs", "4", "--shard", f"{k}/3", "--out", tmp_path / f"s{k}",
+                    "--quiet") == 0
+    assert len(store.load(tmp_path / "s0")["summary"]) == 2
+    capsys.readouterr()
+    # A shard resumes as itself; another --shard is refused.
+    assert main("--resume", tmp_path / "s1", "--shard", "0/3") == 2
+    assert "runs shard 1/3" in capsys.readouterr().err
+    assert main("--merge", tmp_path / "s0", tmp_path / "s1", "--out", tmp_path / "m") == 2
+    assert "each of 0/N to N-1/N once" in capsys.readouterr().err and not (tmp_path / "m").exists()
+    assert main("--merge", tmp_path / "s2", tmp_path / "s0", tmp_path / "s1", "--out", tmp_path / "m",
+                "--quiet") == 0
+    whole, merged = store.load(tmp_path / "whole"), store.load(tmp_path / "m")
+    assert_same(merged["arrays"], whole["arrays"])
+    assert (tmp_path / "m" / "summary.csv").read_bytes() == (tmp_path / "whole" / "summary.csv").read_bytes()
+    assert merged["meta"]["shards"] == ["0/3", "1/3", "2/3"] and merged["meta"]["complete"] is True
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main("--merge", tmp_path / "s0", "--config", SMOKE, "--out", tmp_path / "x")
+    assert main("--config", SMOKE, "--shard", "3/3", "--out", tmp_path / "y") == 2
+    assert "expected K/N with 0 <= K < N" in capsys.readouterr().err

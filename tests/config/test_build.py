@@ -43,3 +43,22 @@ def test_train_spec_holds_the_named_values():
     assert spec.learner is learners.get("hysteretic_q") and spec.architecture is architectures.get("centralized")
     assert spec.tie_break == "first" and spec.bootstrap_terminal
     assert C.static_key(tiny({"agent.tie_break": "first"})) != C.static_key(tiny())
+
+
+def test_a_dh_table_restating_planar_3link_runs_bit_identically():
+    from builders import assert_same  # noqa: PLC0415
+    from dmarl_jax.engine import execute  # noqa: PLC0415
+
+    base = C.with_overrides(C.load(next(p for p in CONFIGS if p.name == "paper_planar.toml")),
+                            {"experiment.restarts": 6, "experiment.episodes": 8, "env.max_steps": 80})
+    dh = C.with_overrides(base, {"robot.name": "dh", "robot.joint_types": "RRR", "robot.a": [8.625, 8.625, 6.125],
+                                 "robot.alpha": [0.0, 0.0, 0.0], "robot.d": [0.0, 0.0, 0.0],
+                                 "robot.theta": [0.0, 0.0, 0.0]})
+    assert C.n_joints(dh) == 3 and C.static_key(dh) != C.static_key(base)
+    a = execute.run_experiment(base, return_q=True).arrays
+    b = execute.run_experiment(dh, return_q=True).arrays
+    assert_same(a, b)
+    # The DH values are traced: a sweep over link lengths compiles once.
+    swept = C.validate({**dh, "sweep": {"grid": {"robot.a": [[8.625, 8.625, 6.125], [9.0, 8.0, 6.0]]}}})
+    assert len({C.static_key(c) for c in [C.with_overrides(swept, ov) for ov in
+                                         [{"robot.a": [8.625, 8.625, 6.125]}, {"robot.a": [9.0, 8.0, 6.0]}]]}) == 1

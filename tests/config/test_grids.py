@@ -45,6 +45,9 @@ def test_random_bounds_are_two_increasing_numbers(bounds, needle):
     assert needle in str(err.value) and str(err.value).startswith("api: ")
     with pytest.raises(C.ConfigError, match="of a float key"):
         C.validate({"sweep": {"random": {"robot.name": ["scara", "planar_3link"]}}})
+    # A per-joint float key takes one number for every joint.
+    cfg = C.validate({"sweep": {"random": {"actions.step": [0.01, 0.02]}, "samples": 3}})
+    assert all(0.01 <= s["actions.step"] <= 0.02 for s in grid.expand(cfg))
 
 
 def test_random_samples_are_reproducible_and_seeded():

@@ -91,7 +91,7 @@ def _loop_iterations(cfg, n_runs=6):
         before = st
         st = step(st, pt)
         log.append(jax.tree.map(np.asarray, (before.act, before.fresh, before.ep < spec.episodes, st.env,
-                                             st.obs, st.ret, before.goals)))
+                                             st.obs, st.ret, before.episodes[..., :3])))
     return spec, p, log
 
 

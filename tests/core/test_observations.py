@@ -40,3 +40,15 @@ def test_observe_combines_index_and_bin():
     assert O.n_states(0) == 27 and O.n_states(8) == 216
     # float32 sums: -3 + 0.1 + 3 is 0.1 to within rounding.
     np.testing.assert_allclose(np.asarray(O.joint_features(r, q, "absolute")), [-3.0, -2.9, 0.1], atol=1e-6)
+
+
+def test_per_agent_bin_counts():
+    r = robots.planar_3link()
+    q = jnp.asarray([-3.0, 0.1, 3.0])
+    # Agent 0 sees no bin, agent 1 four bins (2.06 -> 2), agent 2 two bins (0.98 -> 1).
+    assert O.joint_bins(r, q, (0, 4, 2), "relative").tolist() == [0, 2, 1]
+    assert O.max_bins((0, 4, 2)) == 4 and O.n_states((0, 4, 2)) == 27 * 4
+    obs = O.observe(r, q, jnp.zeros(3), jnp.asarray([1.0, -1.0, 0.0]), 0.0, (0, 4, 2), "relative")
+    assert obs.tolist() == [19 * 4 + 0, 19 * 4 + 2, 19 * 4 + 1]
+    # One count for everyone is the same as that count in a tuple.
+    assert O.joint_bins(r, q, (4, 4, 4), "absolute").tolist() == O.joint_bins(r, q, 4, "absolute").tolist()

@@ -46,3 +46,52 @@ def test_make_robot_checks_lengths_and_limits():
         robots.make_robot(**{**ok, "a": [1.0, 2.0]})
     with pytest.raises(ValueError, match="must not exceed"):
         robots.make_robot(**{**ok, "lower": [2.0]})
+
+
+def test_puma560_closed_form_poses():
+    """Positions worked out by hand from the DH rows (the tool is the wrist
+    centre: frame 3's origin plus d4 along z_3):
+    q = 0: T_2 T_3 carry (0, 0, 0.4318) to (0.0203 + 0.4318, 0.4318, 0.15005);
+    A_1's Rx(pi/2) maps (x, y, z) to (x, -z, y), then d1 lifts it:
+    (0.4521, -0.15005, 0.4318 + 0.6718 = 1.1036).
+    q2 = pi/2: Rz(pi/2) turns (0.0203, 0.4318, 0.15005) into (-0.4318, 0.0203,
+    0.15005), plus a2 along the new x (0, 0.4318, 0): (-0.4318, 0.4521,
+    0.15005); then A_1: (-0.4318, -0.15005, 0.4521 + 0.6718 = 1.1239).
+    q1 = pi/2: Rz(pi/2) of the home position (0.4521, -0.15005, 1.1036):
+    (0.15005, 0.4521, 1.1036)."""
+    r = robots.puma560()
+    assert r.n_joints == 6 and not np.any(np.asarray(r.prismatic)) and not np.any(np.asarray(r.wrap))
+    poses = {(0, 0, 0, 0, 0, 0): (0.4521, -0.15005, 1.1036),
+             (0, np.pi / 2, 0, 0, 0, 0): (-0.4318, -0.15005, 1.1239),
+             (np.pi / 2, 0, 0, 0, 0, 0): (0.15005, 0.4521, 1.1036)}
+    for q, want in poses.items():
+        np.testing.assert_allclose(np.asarray(end_effector_position(r, jnp.asarray(q, jnp.float32))), want,
+                                   atol=2e-6)
+    # The wrist joints 4 to 6 move no position.
+    q = jnp.asarray([0.3, 0.2, -0.4, 0.0, 0.0, 0.0])
+    p0 = np.asarray(end_effector_position(r, q))
+    np.testing.assert_allclose(np.asarray(end_effector_position(r, q.at[3:].set(jnp.asarray([1.0, -0.7, 2.0])))),
+                               p0, atol=1e-6)
+    # Limits in radians, home inside them.
+    np.testing.assert_allclose(np.degrees(np.asarray(r.lower)), [-160, -45, -225, -110, -100, -266], rtol=1e-6)
+    np.testing.assert_allclose(np.degrees(np.asarray(r.upper)), [160, 225, 45, 170, 100, 266], rtol=1e-6)
+    assert robots.reach_bound(r) == pytest.approx(0.6718 + 0.4318 + 0.15005 + 0.0203 + 0.4318)
+
+
+def test_dh_builds_any_chain_and_checks_it():
+    planar = robots.dh(a=[8.625, 8.625, 6.125], alpha=[0, 0, 0], d=[0, 0, 0], theta=[0, 0, 0], joint_types="RRR",
+                       continuous=True)
+    for f in planar._fields:
+        np.testing.assert_array_equal(np.asarray(getattr(planar, f)), np.asarray(getattr(robots.planar_3link(), f)))
+    scara = robots.dh(a=[20, 20, 0, 0], alpha=[0, np.pi, 0, 0], d=[0, 0, 0, 0], theta=[0, 0, 0, 0],
+                      joint_types="RRRP", upper=[np.pi, np.pi, np.pi, 2.0], lower=[-np.pi, -np.pi, -np.pi, 0.0],
+                      home=[0, 0, 0, 2.0])
+    for f in scara._fields:
+        np.testing.assert_array_equal(np.asarray(getattr(scara, f)), np.asarray(getattr(robots.scara(), f)))
+    # A prismatic joint's default range is [0, 1], its default home 0.
+    one = robots.dh(a=[0.0], alpha=[0.0], d=[0.5], theta=[0.0], joint_types="P")
+    assert np.asarray(one.upper).tolist() == [1.0] and np.asarray(one.home).tolist() == [0.0]
+    with pytest.raises(ValueError, match="joint_types"):
+        robots.dh(a=[1.0], alpha=[0.0], d=[0.0], theta=[0.0], joint_types="X")
+    with pytest.raises(ValueError, match="within the limits"):
+        robots.dh(a=[1.0], alpha=[0.0], d=[0.0], theta=[0.0], joint_types="R", home=[4.0])

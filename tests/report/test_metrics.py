@@ -79,3 +79,23 @@ def test_bootstrap_ci_is_deterministic_and_sane():
 def test_unknown_definition():
     with pytest.raises(ValueError, match="definition must be one of"):
         M.episodes_to_convergence(np.ones(3, bool), np.ones(3), "fastest")
+
+
+def test_path_ratio_and_sign_flips_hand_computed():
+    nan = np.nan
+    goal = np.array([10.0, 0.0, 0.0])
+    # Straight from x = 0 to x = 9.5 in steps of 2.375: length 9.5, shortest 10 - 1 = 9.
+    straight = np.array([[x, 0.0, 0.0] for x in np.linspace(0, 9.5, 5)] + [[nan] * 3])
+    assert M.path_ratio(straight, goal, 1.0) == pytest.approx(9.5 / 9.0)
+    assert M.sign_flips(straight, goal) == 0
+    # A zigzag across y = 0 near the goal: 3 flips of the y error's sign.
+    zig = np.array([[0, 0, 0], [6, 1, 0], [7, -1, 0], [8, 1, 0], [9, -1, 0], [nan, nan, nan]], float)
+    length = 6.0827625 + 3 * np.sqrt(5.0)  # |(6, 1)| + three |(1, +-2)|
+    assert M.path_ratio(zig, goal, 1.0) == pytest.approx(length / 9.0, rel=1e-6)
+    # y error: 0 (no sign), then -1, +1, -1, +1: three flips.
+    assert M.sign_flips(zig, goal) == 3
+    # Batched over leading axes; a start inside the ball divides by the tolerance.
+    both = np.stack([straight, zig])
+    np.testing.assert_allclose(M.path_ratio(both, np.stack([goal, goal]), 1.0), [9.5 / 9, length / 9])
+    near = np.array([[9.5, 0, 0], [9.6, 0, 0]])
+    assert M.path_ratio(near, goal, 1.0) == pytest.approx(0.1 / 1.0)

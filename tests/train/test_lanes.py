@@ -65,3 +65,26 @@ def test_option_runs_and_each_run_is_the_same_in_a_batch_and_on_fewer_lanes(over
     assert np.isfinite(np.asarray(out.q_tables)).all() and np.isfinite(np.asarray(out.returns)).all()
     assert_same(jax.jit(make_train(spec))(keys[1], p), jax.tree.map(lambda x: x[1], out))
     assert_same(jax.jit(make_train_batch(spec, lanes=2))(keys, pb), out)
+
+
+def test_auto_lanes_policy():
+    """One lane per run on accelerators and for small CPU batches; the
+    measured CPU widths otherwise (docs/performance.md)."""
+    from dmarl_jax.train import lanes as L
+    assert L.auto_lanes(10_000, "gpu", 1) is None and L.auto_lanes(10**6, "tpu", 8) is None
+    assert L.auto_lanes(L.CPU_LANES, "cpu", 1) is None
+    assert L.auto_lanes(1000, "cpu", 1) == L.CPU_LANES == 64
+    assert L.auto_lanes(L.CPU_WIDE_MIN_RUNS, "cpu", 1) == L.CPU_WIDE_LANES
+    assert L.auto_lanes(L.CPU_WIDE_MIN_RUNS, "cpu", 2) == L.CPU_LANES  # each device's share is smaller
+
+
+def test_default_lanes_give_the_one_lane_per_run_numbers():
+    """The default (``lanes="auto"``) picks fewer lanes than runs for a CPU
+    batch above CPU_LANES, and changes no number."""
+    from dmarl_jax.train import lanes as L
+    spec, p = build(tiny({"experiment.episodes": 2}))
+    n = L.CPU_LANES + 6
+    keys, pb = batch(p, n, seed=3)
+    if jax.default_backend() == "cpu":
+        assert L.auto_lanes(n, "cpu", jax.device_count()) == L.CPU_LANES
+    assert_same(jax.jit(make_train_batch(spec))(keys, pb), jax.jit(make_train_batch(spec, lanes=None))(keys, pb))

@@ -24,9 +24,10 @@ from dmarl_jax.agents.selection import kth_true
 from dmarl_jax.core import observations
 
 
-def n_states(n_joints: int, n_bins: int) -> int:
-    """States of the centralized table: 27 * max(n_bins, 1)**J."""
-    return observations.N_GOAL_INDICES * max(n_bins, 1) ** n_joints
+def n_states(n_joints: int, n_bins) -> int:
+    """States of the centralized table: 27 * nb**J (nb the largest bin
+    count, at least 1)."""
+    return observations.N_GOAL_INDICES * observations.max_bins(n_bins) ** n_joints
 
 
 def n_actions(n_joints: int, n_actions_per_joint: int) -> int:
@@ -43,13 +44,13 @@ def _powers(base: int, n: int) -> jnp.ndarray:
     return jnp.asarray([base ** j for j in range(n)], jnp.int32)
 
 
-def encode_state(obs: jnp.ndarray, n_bins: int) -> jnp.ndarray:
+def encode_state(obs: jnp.ndarray, n_bins) -> jnp.ndarray:
     """[J] per-joint states -> [1] centralized state.
 
     Every per-joint state carries the same goal index ``obs_j // nb``; it is
     taken from joint 0.
     """
-    nb = max(n_bins, 1)
+    nb = observations.max_bins(n_bins)
     J = obs.shape[-1]
     g = obs[..., 0] // nb
     bins = obs % nb
@@ -57,27 +58,9 @@ def encode_state(obs: jnp.ndarray, n_bins: int) -> jnp.ndarray:
     return s[..., None].astype(jnp.int32)
 
 
-def decode_state(s_c: jnp.ndarray, n_joints: int, n_bins: int) -> jnp.ndarray:
-    """[1] (or scalar) centralized state -> [J] per-joint states (inverse of
-    :func:`encode_state`)."""
-    nb = max(n_bins, 1)
-    s = jnp.reshape(s_c, jnp.shape(s_c)[:-1] + (1,)) if jnp.ndim(s_c) else jnp.reshape(s_c, (1,))
-    g = s // nb ** n_joints
-    bins = (s // _powers(nb, n_joints)) % nb
-    return (g * nb + bins).astype(jnp.int32)
-
-
-def encode_action(actions: jnp.ndarray, n_actions_per_joint: int) -> jnp.ndarray:
-    """[J] per-joint actions -> [1] joint action, base A digits (joint j is
-    digit j)."""
-    J = actions.shape[-1]
-    a = jnp.sum(actions * _powers(n_actions_per_joint, J), axis=-1)
-    return a[..., None].astype(jnp.int32)
-
-
 def decode_action(a_c: jnp.ndarray, n_joints: int, n_actions_per_joint: int) -> jnp.ndarray:
-    """[1] joint action -> [J] per-joint actions (inverse of
-    :func:`encode_action`)."""
+    """[1] joint action -> [J] per-joint actions: joint j's action is digit
+    j of ``a_c`` in base A."""
     A = n_actions_per_joint
     return ((a_c // _powers(A, n_joints)) % A).astype(jnp.int32)
 

@@ -16,19 +16,23 @@ ARCH = architectures.get("centralized")
 
 
 @pytest.mark.parametrize("J,nb,A", [(1, 0, 5), (3, 0, 5), (3, 2, 3), (4, 3, 2)])
-def test_centralized_encodings_round_trip(J, nb, A):
+def test_centralized_encodings(J, nb, A):
     nbe = max(nb, 1)
     obs = np.asarray([[g * nbe + b for b in bins] for g in range(27)
                       for bins in itertools.product(range(nbe), repeat=J)], np.int32)
     s = jax.vmap(lambda o: centralized.encode_state(o, nb))(jnp.asarray(obs))[:, 0]
-    # A bijection onto [0, 27 nb**J), and decode inverts it.
+    # A bijection onto [0, 27 nb**J).
     assert sorted(np.asarray(s).tolist()) == list(range(centralized.n_states(J, nb)))
-    back = jax.vmap(lambda x: centralized.decode_state(x[None], J, nb))(s)
-    np.testing.assert_array_equal(np.asarray(back), obs)
+    # Hand-computed: state digits are the goal index, then joint j's bin times nb^j.
+    pj = np.asarray([5 * nbe + (j % nbe) for j in range(J)], np.int32)
+    want = 5 * nbe ** J + sum((j % nbe) * nbe ** j for j in range(J))
+    assert int(centralized.encode_state(jnp.asarray(pj), nb)[0]) == want
+    # Every joint action decodes to its base-A digits, each joint action once.
     acts = np.asarray(list(itertools.product(range(A), repeat=J)), np.int32)
-    a = jax.vmap(lambda x: centralized.encode_action(x, A))(jnp.asarray(acts))
-    assert sorted(np.asarray(a)[:, 0].tolist()) == list(range(A ** J))
-    np.testing.assert_array_equal(np.asarray(jax.vmap(lambda x: centralized.decode_action(x, J, A))(a)), acts)
+    codes = (acts * A ** np.arange(J)).sum(axis=1)
+    assert sorted(codes.tolist()) == list(range(A ** J))
+    back = jax.vmap(lambda c: centralized.decode_action(c[None], J, A))(jnp.asarray(codes))
+    np.testing.assert_array_equal(np.asarray(back), acts)
 
 
 def test_centralized_epsilon_greedy_explores_every_joint_action_and_breaks_ties():
