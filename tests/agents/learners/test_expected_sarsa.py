@@ -4,7 +4,7 @@ epsilon-greedy policy the agent acts with."""
 import jax.numpy as jnp
 import pytest
 
-from dmarl_jax.agents import learners
+from dmarl_jax.agents import learners, td
 
 L = learners.get("expected_sarsa")
 
@@ -16,5 +16,11 @@ def test_target_hand_computed():
     # epsilon 0: the greedy value, as Q-learning; epsilon 1: the mean 17/3.
     assert float(L.target(q_t, jnp.int32(0), jnp.float32(0.0), "random")) == pytest.approx(7.0)
     assert float(L.target(q_t, jnp.int32(0), jnp.float32(1.0), "random")) == pytest.approx(17 / 3, rel=1e-6)
+    # Without an epsilon the policy is greedy (td.expected_target's default).
+    assert float(td.expected_target(q_t)) == pytest.approx(7.0)
+    # How the greedy mass is split among tied maxima does not change the
+    # expectation: (0.8 + 0.1) * 5 + 0.1 * 2 = 4.7 with ties first or random.
+    tied = jnp.asarray([5.0, 5.0, 2.0])
+    assert {round(float(L.target(tied, jnp.int32(2), jnp.float32(0.3), tb)), 5) for tb in ("first", "random")} == {4.7}
     inc, _ = L.update(jnp.float32(1.5), jnp.float32(0.2), None, None, None)
     assert float(inc) == pytest.approx(0.3)

@@ -24,6 +24,7 @@ def test_leniency_and_update_hand_computed():
         return float(inc), float(t)
 
     assert step(2.0, 0.0) == pytest.approx((0.6, 0.45))  # positive: always applied; T cools 0.5 * 0.9
+    assert step(0.5, 0.0) == pytest.approx((0.15, 0.45))  # however small, with u < l: applied
     assert step(-2.0, 0.62) == pytest.approx((0.0, 0.45))  # u < l: forgiven, still cooled
     assert step(-2.0, 0.64) == pytest.approx((-0.6, 0.45))  # u >= l: applied
     # A cold entry (T = 0) is never forgiven: an ordinary Q-learner.
