@@ -57,8 +57,10 @@ except ImportError:  # numba is a bench extra
 CONFIGS = {"planar": "paper_planar.toml", "scara": "paper_scara.toml"}
 
 
-def load(robot: str) -> dict:
-    return C.load(ROOT / "configs" / CONFIGS[robot])
+def load(robot: str, kinematics: str = "exact") -> dict:
+    """The robot's paper protocol, with the library's ``env.kinematics``
+    (the peers always compute exact kinematics)."""
+    return C.with_overrides(C.load(ROOT / "configs" / CONFIGS[robot]), {"env.kinematics": kinematics})
 
 
 def batch_inputs(cfg, B, seed=0):
@@ -107,7 +109,7 @@ def time_numba(cfg, runs, parallel=False):
     return time.perf_counter() - t0, int(out.total_steps.sum())
 
 
-def devices_subprocess(robot: str, B: int, n_devices: int, lanes) -> dict:
+def devices_subprocess(robot: str, B: int, n_devices: int, lanes, kinematics: str = "exact") -> dict:
     """Library throughput with ``n_devices`` virtual CPU devices, the batch
     sharded over them with ``shard_map`` as in the sweep runner (a fresh
     process: the device count is fixed at start)."""
@@ -117,7 +119,7 @@ import sys; sys.path.insert(0, {str(ROOT)!r})
 from bench.throughput import load, batch_inputs
 from dmarl_jax import config as C, train
 from dmarl_jax.engine import sharding
-cfg = load({robot!r}); spec = C.train_spec(cfg)
+cfg = load({robot!r}, {kinematics!r}); spec = C.train_spec(cfg)
 keys, pb = batch_inputs(cfg, {B})
 kd = jax.random.key_data(keys)
 mesh = sharding.batch_mesh()
@@ -157,15 +159,18 @@ def main(argv=None) -> int:
     ap.add_argument("--lanes", type=int, default=None,
                     help="lanes of the library's loop (default: make_train_batch's own choice, auto_lanes)")
     ap.add_argument("--loop-runs", type=int, default=3)
+    ap.add_argument("--kinematics", choices=["exact", "rotated"], default="exact",
+                    help="the library's env.kinematics (the peers compute exact kinematics)")
     args = ap.parse_args(argv)
     robots = args.robots or (["planar"] if args.quick else ["planar", "scara"])
     batches = args.batch or ([30, 1000] if args.quick else [1, 30, 1000, 10000])
     t_start = time.perf_counter()
     print(f"machine: {os.cpu_count()} CPU cores; jax {jax.__version__}; devices {jax.devices()}")
+    print(f"library kinematics: {args.kinematics}")
     print("run-steps/s = environment steps of all runs / run seconds (compile excluded)\n")
     headline, numpy_rate, numba_rate = {}, {}, {}
     for robot in robots:
-        cfg = load(robot)
+        cfg = load(robot, args.kinematics)
         J = C.train_spec(cfg).env.n_joints
         loop_s, loop_steps, _ = time_peer(python_loop.LoopPeer, cfg, args.loop_runs)
         loop_rate = loop_steps / loop_s
@@ -219,7 +224,7 @@ def main(argv=None) -> int:
     print(f"\n[{robot}] virtual CPU devices at B = 1000 (subprocesses, batch sharded, "
           f"{args.lanes or 'auto'} lanes per device):")
     for n in (1, 2):
-        r = devices_subprocess(robot, 1000, n, args.lanes or "auto")
+        r = devices_subprocess(robot, 1000, n, args.lanes or "auto", args.kinematics)
         if "error" in r:
             print(f"  {n} device(s): failed: {r['error']}")
             continue

@@ -84,8 +84,8 @@ def _body_kernels(hlo_text: str) -> int:
     return sum(op not in plumbing for op in ops)
 
 
-def step_cost(robot: str, lanes_list) -> None:
-    cfg = load(robot)
+def step_cost(robot: str, lanes_list, kinematics: str = "exact") -> None:
+    cfg = load(robot, kinematics)
     spec = C.train_spec(cfg)
     step = lanes.make_lane_step(spec)
     rows = []
@@ -161,10 +161,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", choices=list(CONFIGS), default="planar")
     ap.add_argument("--lanes", type=int, nargs="+", default=[8, 32, 64, 128, 256, 1024])
+    ap.add_argument("--kinematics", choices=["exact", "rotated"], default="exact")
     args = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} CPU cores; jax {jax.__version__}; one device")
-    print(f"\n1. one loop iteration against lanes ({args.robot}, {ITERATIONS} iterations, all runs busy)")
-    step_cost(args.robot, args.lanes)
+    print(f"\n1. one loop iteration against lanes ({args.robot}, {args.kinematics} kinematics, "
+          f"{ITERATIONS} iterations, all runs busy)")
+    step_cost(args.robot, args.lanes, args.kinematics)
     print("\n2. primitives per element (XLA in a loop / NumPy call)")
     primitives()
     return 0

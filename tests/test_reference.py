@@ -142,6 +142,13 @@ CASES = {
         (0, 1), ("explored", "informed_greedy", "limited")),
 }
 
+# The rotated kinematics (env.kinematics = "rotated") against the same exact
+# reference: every decision the same, positions within the tolerances below
+# (wrapping, clipped and prismatic joints, continued episodes).
+for _name in ("planar_absolute_bins_continuous", "scara_authors_annulus", "chain_discrete_q_learning_continue"):
+    _raw, _seeds, _required = CASES[_name]
+    CASES[f"{_name}_rotated"] = ({**_raw, "env": {**_raw["env"], "kinematics": "rotated"}}, _seeds, _required)
+
 
 def _library(cfg, seeds, trace_episodes):
     """[(key, TrainResult as NumPy)] of one compiled run per seed."""

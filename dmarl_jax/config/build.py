@@ -75,6 +75,7 @@ def env_spec(cfg: dict) -> EnvSpec:
         # Only the authors' reward reads the elbow joint.
         elbow_joint=min(cfg["reward"]["elbow_joint"], n_joints(cfg) - 1),
         max_steps=cfg["env"]["max_steps"],
+        kinematics=cfg["env"]["kinematics"],
     )
 
 

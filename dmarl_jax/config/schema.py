@@ -105,6 +105,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "tolerance": _f("float", 1.0, "goal reached when distance <= tolerance", rng=POS),
         "start": _f("str", "home", "episode start pose", static=True, choices=env_mod.START_MODES),
         "goal": _f("str", "joints", "goal sampling", static=True, choices=env_mod.GOAL_MODES),
+        "kinematics": _f("str", "exact", "exact: positions from sin/cos of the joints; rotated: each joint's "
+                         "(cos, sin) carried and turned by its increment (faster, within rounding)",
+                         static=True, choices=env_mod.KINEMATICS),
         "goal_q_low": _f("floats_or_none", None, "joints goals: lower corner of the sampled box (default: limits)"),
         "goal_q_high": _f("floats_or_none", None, "joints goals: upper corner (default: limits)"),
         "goal_r_low": _f("float", 20.0, "annulus goals: inner radius", rng=NONNEG),

@@ -18,11 +18,13 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax.core import observations, rewards
-from dmarl_jax.core.kinematics import apply_joint_limits, position_single
+from dmarl_jax.core.kinematics import (apply_joint_limits, joint_trig, position_from_trig,
+                                       position_single, rotate)
 from dmarl_jax.core.robots import Robot
 
 GOAL_MODES = ("joints", "annulus")
 START_MODES = ("home", "continue")
+KINEMATICS = ("exact", "rotated")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +47,12 @@ class EnvSpec:
       reward_kind: one of :data:`dmarl_jax.rewards.REWARD_KINDS`.
       elbow_joint: joint index the ``authors`` reward penalises when < 0.
       max_steps: step limit; reaching it truncates the episode.
+      kinematics: ``exact`` (every position from the sin and cos of the
+        joint angles) or ``rotated`` (each joint's (cos, sin) carried in
+        the state and turned by its action's precomputed increment, limits
+        and the home pose from precomputed pairs: no transcendental in a
+        step, positions within rounding of the exact ones; see
+        :class:`JointTrigTables`).
     """
 
     n_joints: int
@@ -57,10 +65,12 @@ class EnvSpec:
     reward_kind: str = "continuous"
     elbow_joint: int = 1
     max_steps: int = 400
+    kinematics: str = "exact"
 
     def __post_init__(self):
         checks = (("angle_mode", observations.ANGLE_MODES), ("goal_mode", GOAL_MODES),
-                  ("start", START_MODES), ("reward_kind", rewards.REWARD_KINDS))
+                  ("start", START_MODES), ("reward_kind", rewards.REWARD_KINDS),
+                  ("kinematics", KINEMATICS))
         for field, allowed in checks:
             if getattr(self, field) not in allowed:
                 raise ValueError(f"EnvSpec.{field} must be one of {allowed}, got {getattr(self, field)!r}")
@@ -112,11 +122,31 @@ class EnvParams(NamedTuple):
 
 
 class EnvState(NamedTuple):
-    """q: [J] joints; goal: [3]; t: int32 steps taken in this episode."""
+    """q: [J] joints; goal: [3]; t: int32 steps taken in this episode;
+    trig: ``rotated`` kinematics' [J, 2] (cos theta_i, sin theta_i) carried
+    from step to step, or None (computed from q)."""
 
     q: jnp.ndarray
     goal: jnp.ndarray
     t: jnp.ndarray
+    trig: jnp.ndarray | None = None
+
+
+class JointTrigTables(NamedTuple):
+    """What the ``rotated`` kinematics precompute per run
+    (:meth:`ReachEnv.trig_tables`), as (cos, sin) pairs [..., 2].
+
+    Attributes:
+      step: [J, A, 2] each action's increment of each joint (the identity
+        on a prismatic joint, whose theta does not move).
+      lower, upper: [J, 2] a clipped joint at its limits.
+      home: [J, 2] the home pose.
+    """
+
+    step: jnp.ndarray
+    lower: jnp.ndarray
+    upper: jnp.ndarray
+    home: jnp.ndarray
 
 
 def distance(goal: jnp.ndarray, pos: jnp.ndarray) -> jnp.ndarray:
@@ -158,6 +188,27 @@ class ReachEnv:
     def __init__(self, spec: EnvSpec):
         self.spec = spec
 
+    @property
+    def rotated(self) -> bool:
+        return self.spec.kinematics == "rotated"
+
+    def trig_tables(self, params: EnvParams) -> JointTrigTables:
+        """The ``rotated`` kinematics' pairs of one run. The training loop
+        computes them once per run, before its loop, for a whole batch at
+        once (sin and cos in vector code, as the loop's own)."""
+        robot = params.robot
+        inc = params.increments[None, :] * params.step_size[:, None]  # [J, A]
+        turn = jnp.stack([jnp.cos(inc), jnp.sin(inc)], axis=-1)
+        identity = jnp.asarray([1.0, 0.0], jnp.float32)
+        step = jnp.where(robot.prismatic[:, None, None], identity, turn)
+        return JointTrigTables(step=step, lower=joint_trig(robot, robot.lower),
+                               upper=joint_trig(robot, robot.upper), home=joint_trig(robot, robot.home))
+
+    def _tables(self, params: EnvParams, tables):
+        if not self.rotated:
+            return None
+        return self.trig_tables(params) if tables is None else tables
+
     # -- goals -------------------------------------------------------------
     def sample_goal(self, u: jnp.ndarray, params: EnvParams) -> jnp.ndarray:
         """[3] goal from ``spec.n_goal_uniforms`` uniforms in [0, 1)."""
@@ -172,26 +223,45 @@ class ReachEnv:
         return jnp.stack([x, y, params.goal_z])
 
     # -- the pieces of reset and step ----------------------------------------
-    def start(self, goal: jnp.ndarray, params: EnvParams, q_last=None) -> EnvState:
+    def start(self, goal: jnp.ndarray, params: EnvParams, last: EnvState | None = None,
+              tables: JointTrigTables | None = None) -> EnvState:
         """An episode's first state: the goal, t = 0, and the home pose (or,
-        in ``continue`` mode, ``q_last``, where the last episode ended)."""
-        q = params.robot.home if (self.spec.start == "home" or q_last is None) else q_last
-        return EnvState(q=q, goal=goal, t=jnp.zeros((), jnp.int32))
+        in ``continue`` mode, where ``last``, the finished episode's state,
+        ended)."""
+        tables = self._tables(params, tables)
+        if self.spec.start == "home" or last is None:
+            q, trig = params.robot.home, (None if tables is None else tables.home)
+        else:
+            q = last.q
+            trig = None if tables is None else (joint_trig(params.robot, q) if last.trig is None else last.trig)
+        return EnvState(q=q, goal=goal, t=jnp.zeros((), jnp.int32), trig=trig)
 
-    def move(self, q: jnp.ndarray, actions: jnp.ndarray, params: EnvParams) -> jnp.ndarray:
-        """[J] joints after one increment per joint, limits applied."""
-        inc = params.increments[actions] * params.step_size
-        return apply_joint_limits(params.robot, q + inc)
-
-    def advance(self, state: EnvState, actions: jnp.ndarray, params: EnvParams) -> EnvState:
+    def advance(self, state: EnvState, actions: jnp.ndarray, params: EnvParams,
+                tables: JointTrigTables | None = None) -> EnvState:
         """The state after one action per joint ([J] int32 indices into
         ``params.increments``), one step later."""
-        return EnvState(q=self.move(state.q, actions, params), goal=state.goal, t=state.t + 1)
+        robot = params.robot
+        unclipped = state.q + params.increments[actions] * params.step_size
+        q = apply_joint_limits(robot, unclipped)
+        tables = self._tables(params, tables)
+        if tables is None:
+            return EnvState(q=q, goal=state.goal, t=state.t + 1)
+        trig = joint_trig(robot, state.q) if state.trig is None else state.trig
+        turned = rotate(trig, tables.step[jnp.arange(robot.n_joints), actions])
+        # A clipped joint that hit a limit takes the limit's exact pair.
+        clipped = ~robot.wrap & ~robot.prismatic
+        trig = jnp.where((clipped & (unclipped < robot.lower))[:, None], tables.lower,
+                         jnp.where((clipped & (unclipped > robot.upper))[:, None], tables.upper, turned))
+        return EnvState(q=q, goal=state.goal, t=state.t + 1, trig=trig)
 
     def evaluate(self, state: EnvState, params: EnvParams) -> Evaluation:
         """Observation, reward and episode end of arriving in ``state``
         (after ``state.t`` steps of its episode): one kinematics pass."""
-        pos = position_single(params.robot, state.q)
+        if state.trig is None:
+            pos = position_single(params.robot, state.q)
+        else:
+            d = params.robot.d + jnp.where(params.robot.prismatic, state.q, 0.0)
+            pos = position_from_trig(params.robot, state.trig[:, 0], state.trig[:, 1], d)
         dist = distance(state.goal, pos)
         reached = dist <= params.tolerance
         q_elbow = state.q[self.spec.elbow_joint]
@@ -205,15 +275,18 @@ class ReachEnv:
                           truncated=truncated)
 
     # -- gymnax-style API ----------------------------------------------------
-    def reset(self, key, params: EnvParams, state: EnvState | None = None):
+    def reset(self, key, params: EnvParams, state: EnvState | None = None,
+              tables: JointTrigTables | None = None):
         """Returns (obs [J], state) of a new episode with a goal drawn from
         ``key``. ``state`` (optional) is the finished episode's, from which
-        ``continue`` mode starts."""
+        ``continue`` mode starts. ``tables``: the ``rotated`` kinematics'
+        (:meth:`trig_tables`; computed from ``params`` when not given)."""
         u = jax.random.uniform(key, (self.spec.n_goal_uniforms,), jnp.float32)
-        new = self.start(self.sample_goal(u, params), params, None if state is None else state.q)
+        new = self.start(self.sample_goal(u, params), params, state, tables)
         return self.evaluate(new, params).obs, new
 
-    def step(self, key, state: EnvState, actions: jnp.ndarray, params: EnvParams):
+    def step(self, key, state: EnvState, actions: jnp.ndarray, params: EnvParams,
+             tables: JointTrigTables | None = None):
         """One step with one action per joint; does not reset by itself.
 
         Returns:
@@ -224,12 +297,12 @@ class ReachEnv:
           dynamics are deterministic); it keeps the gymnax signature.
         """
         del key
-        new = self.advance(state, actions, params)
+        new = self.advance(state, actions, params, tables)
         ev = self.evaluate(new, params)
         return ev.obs, new, ev.reward, ev.terminated, ev.truncated, _info(ev)
 
     def autostep(self, state: EnvState, actions: jnp.ndarray, params: EnvParams, reset,
-                 goal: jnp.ndarray):
+                 goal: jnp.ndarray, tables: JointTrigTables | None = None):
         """:meth:`step`, or where ``reset`` is True the start of a new
         episode towards ``goal`` (the actions are then ignored, and the new
         episode's first observation comes back with no reward, terminated
@@ -240,8 +313,8 @@ class ReachEnv:
         Returns:
           (obs [J], state, reward, terminated, truncated, info) as :meth:`step`.
         """
-        stepped = self.advance(state, actions, params)
-        started = self.start(goal, params, state.q)
+        stepped = self.advance(state, actions, params, tables)
+        started = self.start(goal, params, state, tables)
         new = jax.tree.map(lambda a, b: jnp.where(reset, a, b), started, stepped)
         ev = self.evaluate(new, params)
         return (ev.obs, new, jnp.where(reset, 0.0, ev.reward), ev.terminated & ~reset,

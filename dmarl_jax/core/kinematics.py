@@ -99,7 +99,13 @@ def position_single(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
       [3] end-effector position in the base frame.
     """
     theta, d = _joint_values(robot, q)
-    ct, st = jnp.cos(theta), jnp.sin(theta)
+    return position_from_trig(robot, jnp.cos(theta), jnp.sin(theta), d)
+
+
+def position_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.ndarray) -> jnp.ndarray:
+    """:func:`position_single` from each joint's cos and sin of theta_i [J]
+    and its d_i [J] (:func:`joint_trig` gives the pair of a pose; the
+    ``rotated`` kinematics carry it from step to step)."""
     ca, sa = jnp.cos(robot.alpha), jnp.sin(robot.alpha)
     R = None
     p = None
@@ -118,6 +124,25 @@ def position_single(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
             R = tuple(tuple(R[r][0] * Ri[0][k] + R[r][1] * Ri[1][k] + R[r][2] * Ri[2][k]
                             for k in range(3)) for r in range(3))
     return jnp.stack([jnp.asarray(x, jnp.float32) for x in p])
+
+
+def joint_trig(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+    """[J, 2] (cos theta_i, sin theta_i) of pose q [J] (a prismatic joint's
+    theta_i is its constant offset)."""
+    theta, _ = _joint_values(robot, q)
+    return jnp.stack([jnp.cos(theta), jnp.sin(theta)], axis=-1)
+
+
+def rotate(trig: jnp.ndarray, by: jnp.ndarray) -> jnp.ndarray:
+    """[..., 2] (cos, sin) of the sum of two angles from the (cos, sin) of
+    each: four products and two sums, no transcendental."""
+    c, s = trig[..., 0], trig[..., 1]
+    cb, sb = by[..., 0], by[..., 1]
+    c, s = c * cb - s * sb, s * cb + c * sb
+    # One Newton step towards unit length, (3 - |x|^2) / 2, so that rounding
+    # does not grow or shrink the pair step after step.
+    k = 1.5 - 0.5 * (c * c + s * s)
+    return jnp.stack([c * k, s * k], axis=-1)
 
 
 def wrap_angle(x: jnp.ndarray) -> jnp.ndarray:

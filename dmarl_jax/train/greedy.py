@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax.core.env import EnvParams, EnvState, ReachEnv
+from dmarl_jax.core.kinematics import joint_trig
 from dmarl_jax.train.spec import TrainSpec
 
 
@@ -55,7 +56,9 @@ def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
     J, L, W = spec.env.n_joints, spec.env.max_steps, spec.select_words
 
     def reach(q_tables, params: EnvParams, goal, q0, key) -> Reach:
-        state = EnvState(q=q0, goal=goal, t=jnp.zeros((), jnp.int32))
+        tables = env.trig_tables(params) if env.rotated else None
+        state = EnvState(q=q0, goal=goal, t=jnp.zeros((), jnp.int32),
+                         trig=None if tables is None else joint_trig(params.robot, q0))
         ev = env.evaluate(state, params)
         path = jnp.full((L + 1 if record else 0, J), jnp.nan, jnp.float32)
         if record:
@@ -69,7 +72,7 @@ def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
             st, obs, _, _, path = c
             words = jax.random.bits(jax.random.fold_in(key, st.t), (W,), jnp.uint32)
             act = greedy_actions(spec, q_tables, obs, words, tie_break)
-            obs, st, _, reached, _, info = env.step(None, st, act, params)
+            obs, st, _, reached, _, info = env.step(None, st, act, params, tables)
             if record:
                 path = path.at[st.t].set(st.q)
             return st, obs, info["distance"], reached, path

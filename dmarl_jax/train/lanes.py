@@ -149,7 +149,8 @@ def make_train_batch(spec: TrainSpec, lanes: int | None | str = "auto"):
             new = jax.tree.map(pick, new, here)
             st = RunState(**{
                 f: (jax.tree.map(lambda x, v: x.at[..., lane].set(v), getattr(st, f), getattr(new, f))
-                    if f in _LANES_LAST else getattr(st, f).at[lane].set(getattr(new, f)))
+                    if f in _LANES_LAST else jax.tree.map(lambda x, v: x.at[lane].set(v), getattr(st, f),
+                                                          getattr(new, f)))
                 for f in RunState._fields})
             params_t = jax.tree.map(lambda x, v: x.at[..., lane].set(pick(v, x[..., lane])),
                                     params_t, p_new)

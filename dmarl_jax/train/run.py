@@ -51,12 +51,16 @@ def _schedule(fixed, traced, K):
 
 
 def episode_tables(spec: TrainSpec, key, params: Params):
-    """(goals [K, 3], epsilon [K], alpha [K]) of a run's K episodes."""
+    """(goals [K, 3], epsilon [K], alpha [K], the ``rotated`` kinematics'
+    JointTrigTables or None) of a run's K episodes: what a run computes
+    before its loop."""
     ap, K = params.agent, spec.episodes
+    env = ReachEnv(spec.env)
     return (episode_goals(spec, key, params),
             _schedule(spec.epsilon_schedule, schedules.exponential(ap.epsilon, ap.epsilon_decay,
                                                                    ap.epsilon_min), K),
-            _schedule(spec.alpha_schedule, schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min), K))
+            _schedule(spec.alpha_schedule, schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min), K),
+            env.trig_tables(params.env) if env.rotated else None)
 
 
 def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
@@ -64,12 +68,14 @@ def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
     J, K = spec.env.n_joints, spec.episodes
     N, S, A = spec.table_shape
     n_trace = len(spec.trace_episodes)
-    goals, epsilon, alpha = tables
+    goals, epsilon, alpha, trig = tables
     episodes = jnp.concatenate([goals, epsilon[:, None], alpha[:, None]], axis=-1)
     init_extra = spec.learner.init_extra
     return RunState(
         key=key, n=jnp.zeros((), jnp.int32), fresh=jnp.ones((), bool),
-        env=EnvState(q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32)),
+        env=EnvState(q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32),
+                     trig=None if trig is None else trig.home),
+        trig=trig,
         obs=jnp.zeros((N,), jnp.int32), act=jnp.zeros((N,), jnp.int32),
         ep=jnp.zeros((), jnp.int32), ret=jnp.zeros((), jnp.float32),
         q=jnp.full((N, S, A), params.agent.q_init, jnp.float32),
@@ -119,7 +125,7 @@ def make_step(spec: TrainSpec):
 
         # The env's step, or (fresh) the start of episode ep towards its goal.
         obs_env, env_new, r, reached, truncated, info = env.autostep(
-            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, episode[:3])
+            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, episode[:3], st.trig)
         dist = info["distance"]
         term = reached & active
         trunc = truncated & active

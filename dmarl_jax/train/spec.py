@@ -12,7 +12,7 @@ import jax.numpy as jnp
 
 from dmarl_jax.agents import architectures, learners
 from dmarl_jax.agents.base import TIE_BREAKS, AgentParams, Architecture, Learner
-from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState
+from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState, JointTrigTables
 
 #: A schedule: ``count -> value``, as optax's schedules
 #: (``optax.linear_schedule(0.5, 0.05, 100)`` is one), evaluated on the
@@ -122,6 +122,8 @@ class RunState(NamedTuple):
     n: jnp.ndarray  # int32 iterations so far (indexes the random draws)
     fresh: jnp.ndarray  # bool: this iteration resets for episode ``ep``
     env: EnvState
+    # The ``rotated`` kinematics' per-run pairs (JointTrigTables); otherwise None.
+    trig: JointTrigTables | None
     obs: jnp.ndarray  # [N] int32 each table's state
     act: jnp.ndarray  # [N] int32 action to take next
     ep: jnp.ndarray  # int32 current episode

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 from builders import build, tiny
 from dmarl_jax.core import rewards
 from dmarl_jax.core.env import EnvState, ReachEnv
+from dmarl_jax.core.kinematics import position_single
 from dmarl_jax.train import lanes as lanes_mod, run as run_mod
 
 
@@ -98,7 +99,9 @@ def _loop_iterations(cfg, n_runs=6):
 @pytest.mark.parametrize("over", [
     {}, pytest.param({"env.start": "continue", "robot.joints": "clipped"}, marks=pytest.mark.slow),
     pytest.param({"robot.name": "scara", "observation.joint_bins": 2, "reward.kind": "authors",
-                  "env.tolerance": 6.0}, marks=pytest.mark.slow)], ids=["planar", "continue_clipped", "scara"])
+                  "env.tolerance": 6.0}, marks=pytest.mark.slow),
+    {"env.kinematics": "rotated", "env.start": "continue", "robot.joints": "clipped"}],
+    ids=["planar", "continue_clipped", "scara", "rotated_continue_clipped"])
 def test_the_loop_is_reset_and_step_rolled_forward(over):
     """Replaying the loop's actions through ReachEnv.reset's pieces (start,
     evaluate) and ReachEnv.step gives the loop's trajectory bit for bit:
@@ -107,7 +110,7 @@ def test_the_loop_is_reset_and_step_rolled_forward(over):
     spec, p, log = _loop_iterations(cfg)
     env = ReachEnv(spec.env)
     n_runs = log[0][0].shape[-1]
-    start = jax.jit(jax.vmap(lambda g, q: env.start(g, p.env, q), in_axes=(0, 0)))
+    start = jax.jit(jax.vmap(lambda g, last: env.start(g, p.env, last), in_axes=(0, 0)))
     evaluate = jax.jit(jax.vmap(lambda s: env.evaluate(s, p.env)))
     step = jax.jit(jax.vmap(lambda s, a: env.step(None, s, a, p.env)))
     ep = np.zeros(n_runs, int)
@@ -117,9 +120,11 @@ def test_the_loop_is_reset_and_step_rolled_forward(over):
     for act, fresh, active, loop_env, loop_obs, loop_ret, goals in log:
         # Lanes-last fields: [J, runs]; goals [runs, K, 3].
         if state is None:
-            state = EnvState(q=jnp.asarray(loop_env.q.T), goal=jnp.zeros((n_runs, 3)), t=jnp.zeros(n_runs, jnp.int32))
+            trig = jnp.asarray(np.moveaxis(loop_env.trig, -1, 0)) if loop_env.trig is not None else None
+            state = EnvState(q=jnp.asarray(loop_env.q.T), goal=jnp.zeros((n_runs, 3)), t=jnp.zeros(n_runs, jnp.int32),
+                             trig=trig)
         goal = goals[np.arange(n_runs), np.minimum(ep, spec.episodes - 1)]
-        started = start(jnp.asarray(goal), state.q)
+        started = start(jnp.asarray(goal), state)
         obs_s = evaluate(started).obs
         obs_t, stepped, r, term, trunc, _ = step(state, jnp.asarray(act.T))
         pick = lambda a, b: jnp.where(jnp.asarray(fresh)[(...,) + (None,) * (a.ndim - 1)], a, b)
@@ -128,6 +133,8 @@ def test_the_loop_is_reset_and_step_rolled_forward(over):
         keep = lambda a, b: jnp.where(jnp.asarray(active)[(...,) + (None,) * (a.ndim - 1)], a, b)
         state = jax.tree.map(keep, new, state)
         np.testing.assert_array_equal(np.asarray(state.q), loop_env.q.T)
+        if spec.env.kinematics == "rotated":  # the carried pairs too
+            np.testing.assert_array_equal(np.asarray(state.trig), np.moveaxis(loop_env.trig, -1, 0))
         np.testing.assert_array_equal(np.asarray(state.goal), loop_env.goal.T)
         np.testing.assert_array_equal(np.asarray(state.t), loop_env.t)
         np.testing.assert_array_equal(np.asarray(keep(obs, jnp.asarray(loop_obs.T))), loop_obs.T)
@@ -135,9 +142,51 @@ def test_the_loop_is_reset_and_step_rolled_forward(over):
         ret = np.where(is_step, ret + np.asarray(r), ret)
         ended = is_step & (np.asarray(term) | np.asarray(trunc))
         np.testing.assert_array_equal(np.where(ended, loop_ret, 0), 0)  # the loop zeroes a finished return
-        np.testing.assert_array_equal(np.where(is_step & ~ended, ret, loop_ret), loop_ret)
+        if spec.env.kinematics == "rotated":
+            # The loop's program and this one may contract the position's
+            # products into fused multiply-adds differently: the rewards
+            # agree to the last bits (the joints, pairs and decisions exactly).
+            np.testing.assert_allclose(np.where(is_step & ~ended, ret, loop_ret), loop_ret, rtol=1e-6)
+        else:
+            np.testing.assert_array_equal(np.where(is_step & ~ended, ret, loop_ret), loop_ret)
         ret = np.where(ended, np.float32(0), ret)
         ep = ep + ended
         steps_seen += int(is_step.sum())
         resets_seen += int((active & fresh).sum())
     assert (ep == spec.episodes).all() and steps_seen > 3 * n_runs and resets_seen == 3 * n_runs
+
+
+@pytest.mark.parametrize("over, bound", [({}, 1e-3), ({"robot.joints": "clipped"}, 2e-4),
+                                         ({"robot.name": "scara", "observation.joint_bins": 0}, 5e-4)],
+                         ids=["planar_continuous", "planar_clipped", "scara"])
+def test_rotated_kinematics_stay_within_rounding_of_the_exact_ones(over, bound):
+    """4,000 random steps without a home start (the pairs' worst case): the
+    carried pairs stay within 1e-4 of cos and sin of the joints, positions
+    within ``bound`` length units of the exact ones (the arms reach 23 and
+    40); a joint at a limit holds the limit's exact pair; a prismatic
+    joint's pair never moves."""
+    cfg = tiny({"env.kinematics": "rotated", "env.start": "continue", **over})
+    env, p, spec = env_of(cfg)
+    tables = env.trig_tables(p)
+    acts = jax.random.randint(jax.random.key(1), (4000, spec.env.n_joints), 0, spec.env.n_actions)
+    _, st0 = env.reset(jax.random.key(0), p)
+
+    def body(st, a):
+        new = env.advance(st, a, p, tables)
+        return new, (new.q, new.trig, env.evaluate(new, p).pos, position_single(p.robot, new.q))
+
+    _, (q, trig, pos, exact) = jax.jit(lambda s: jax.lax.scan(body, s, acts))(st0)
+    q, trig = np.asarray(q), np.asarray(trig)
+    theta = np.asarray(p.robot.theta) + np.where(np.asarray(p.robot.prismatic), 0.0, q)
+    np.testing.assert_allclose(trig, np.stack([np.cos(theta), np.sin(theta)], -1), rtol=0, atol=1e-4)
+    err = np.abs(np.asarray(pos) - np.asarray(exact)).max()
+    assert err < bound, err
+    robot = p.robot
+    clipped = ~np.asarray(robot.wrap) & ~np.asarray(robot.prismatic)
+    q_before = np.concatenate([np.asarray(st0.q)[None], q[:-1]])
+    pushed = np.asarray(p.increments)[np.asarray(acts)] * np.asarray(p.step_size)
+    to_lower = clipped & (q_before + pushed < np.asarray(robot.lower))
+    assert to_lower.any() or not clipped.any()
+    np.testing.assert_array_equal(trig[to_lower], np.broadcast_to(np.asarray(tables.lower), trig.shape)[to_lower])
+    prismatic = np.broadcast_to(np.asarray(robot.prismatic), q.shape)
+    np.testing.assert_array_equal(trig[prismatic], np.broadcast_to(np.asarray(tables.home), trig.shape)[prismatic])

@@ -9,7 +9,8 @@ import jax.numpy as jnp
 from dmarl_jax.core import robots
 from numpy_reference import dh_product64 as numpy_dh
 from dmarl_jax.core.kinematics import (apply_joint_limits, end_effector_position, forward_kinematics,
-                                  link_transforms)
+                                       joint_trig, link_transforms, position_from_trig, position_single,
+                                       rotate)
 
 WRAPS = [pytest.param(lambda f: f, id="nojit"), pytest.param(jax.jit, id="jit")]
 
@@ -127,3 +128,32 @@ def test_joint_limits_clip_and_wrap():
     s = robots.scara()
     np.testing.assert_allclose(np.asarray(apply_joint_limits(s, jnp.asarray([4.0, 0.0, -4.0, 2.5]))),
                                [np.pi, 0, -np.pi, 2.0], rtol=1e-6)
+
+
+def test_rotate_joint_trig_and_position_from_trig():
+    rng = np.random.default_rng(4)
+    a, b = rng.uniform(-np.pi, np.pi, (2, 100)).astype(np.float32)
+    pair = lambda x: np.stack([np.cos(x), np.sin(x)], -1)
+    # cos and sin of a sum from those of its terms, to float32 rounding.
+    np.testing.assert_allclose(np.asarray(rotate(jnp.asarray(pair(a)), jnp.asarray(pair(b)))),
+                               pair(a.astype(np.float64) + b), rtol=0, atol=3e-7)
+    # Turning by (1, 0) only renormalises (to rounding), and leaves the pair
+    # (1, 0) of a prismatic joint's zero offset exactly as it is.
+    ident = np.broadcast_to(np.float32([1.0, 0.0]), (100, 2))
+    np.testing.assert_allclose(np.asarray(rotate(jnp.asarray(pair(a)), jnp.asarray(ident))), pair(a),
+                               rtol=0, atol=2e-7)
+    np.testing.assert_array_equal(np.asarray(rotate(jnp.asarray(ident), jnp.asarray(ident))), ident)
+    # Pairs off unit length come back to it (one Newton step): 1.01 -> 1 - 1.5e-4.
+    long = rotate(jnp.asarray(1.01 * pair(a)), jnp.asarray(ident))
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(long), axis=-1), 1.0, atol=2e-4)
+    # joint_trig is (cos, sin) of theta_i: the offset, plus q on a revolute joint
+    # (SCARA: theta3 is revolute, d4 prismatic with theta_4 = 0).
+    robot = robots.scara()
+    q = jnp.asarray([0.3, -1.2, 2.0, 1.5])
+    np.testing.assert_allclose(np.asarray(joint_trig(robot, q)), pair(np.float64([0.3, -1.2, 2.0, 0.0])),
+                               rtol=0, atol=1e-7)
+    # The position from the pose's own pairs is position_single's, bit for bit.
+    d = robot.d + jnp.where(robot.prismatic, q, 0.0)
+    tr = joint_trig(robot, q)
+    np.testing.assert_array_equal(np.asarray(position_from_trig(robot, tr[:, 0], tr[:, 1], d)),
+                                  np.asarray(position_single(robot, q)))

@@ -95,8 +95,9 @@ def test_train_rejects_a_sweep():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("over", [{"agent.architecture": "centralized"}, {"agent.learner": "lenient"},
-                                  {"agent.learner": "expected_sarsa", "agent.tie_break": "first"}],
-                         ids=["centralized", "lenient", "expected_sarsa"])
+                                  {"agent.learner": "expected_sarsa", "agent.tie_break": "first"},
+                                  {"env.kinematics": "rotated"}],
+                         ids=["centralized", "lenient", "expected_sarsa", "rotated"])
 def test_every_architecture_and_learner_replays_its_own_tables(over):
     """The controller reads tables through the config's architecture: its
     greedy policy reaches the goals that a greedy replay of the same tables

@@ -51,6 +51,9 @@ OPTIONS = [
      "agent.tie_break": "first"},
     {"robot.name": "scara", "agent.architecture": "centralized", "observation.joint_bins": 0,
      "reward.kind": "authors"},
+    {"env.kinematics": "rotated"},
+    {"env.kinematics": "rotated", "robot.name": "scara", "observation.joint_bins": 0, "reward.kind": "authors",
+     "env.start": "continue"},
 ]
 
 

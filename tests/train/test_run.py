@@ -126,7 +126,7 @@ def test_optax_schedules_replace_the_traced_ones():
     fixed = dataclasses.replace(spec, alpha_schedule=sched, epsilon_schedule=optax.constant_schedule(0.0))
     from dmarl_jax.train import run  # noqa: PLC0415
 
-    goals, eps, alpha = run.episode_tables(fixed, jax.random.key(0), p)
+    goals, eps, alpha, _ = run.episode_tables(fixed, jax.random.key(0), p)
     np.testing.assert_allclose(np.asarray(alpha), [0.5, 0.3, 0.1], rtol=1e-6)
     np.testing.assert_array_equal(np.asarray(eps), [0.0, 0.0, 0.0])
     # The same run with the config's own (traced) schedule differs.
