@@ -69,12 +69,6 @@ def batch_inputs(cfg, B, seed=0):
     return keys, jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), p)
 
 
-def lanes_used(B, lanes) -> int:
-    """The lanes make_train_batch runs B runs on (one device)."""
-    L = train.lanes.auto_lanes(B, jax.default_backend(), jax.device_count()) if lanes == "auto" else lanes
-    return B if L is None or L >= B else L
-
-
 def time_library(cfg, B, lanes="auto"):
     """(compile s, run s, run-steps, result) of one jitted batch of B runs."""
     spec = C.train_spec(cfg)
@@ -193,7 +187,7 @@ def main(argv=None) -> int:
         print(hdr)
         for B in batches:
             lanes = args.lanes if args.lanes else "auto"
-            shown = lanes_used(B, lanes)
+            shown = train.lanes.lanes_for(B, lanes) or B
             comp, run, steps, lib = time_library(cfg, B, lanes)
             rate = steps / run
             if B <= 10000:

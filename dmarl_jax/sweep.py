@@ -3,10 +3,10 @@
 [--resume DIR] [--quiet]``.
 
 With no ``--config`` it runs the built-in default: the paper's two robots
-(``paper_planar.toml``, ``paper_scara.toml`` and the authors'-code SCARA
-``authors_scara.toml``, shipped in the package), 1,000 restarts x 100
-episodes each, and prints episodes to convergence beside the paper's
-figures. With configs that have a [sweep] section it runs every
+on their five protocols (:data:`DEFAULT_CONFIGS`, shipped in the package:
+the paper's, the authors'-code SCARA and the searched best ones), 1,000
+restarts x 100 episodes each, and prints episodes to convergence beside the
+paper's figures. With configs that have a [sweep] section it runs every
 setting x restart in memory-sized chunks, sharded over all devices, saves
 each chunk as it finishes (so an interrupted sweep continues with
 ``--resume DIR``), and ends with a results folder and a ranked table.
@@ -142,6 +142,12 @@ def load_configs(args, paths=None) -> list[tuple[dict, str]]:
     if len(set(names)) != len(names):
         raise C.ConfigError(f"experiment.name must differ between configs, got {names}")
     return out
+
+
+def _experiments_meta(all_results) -> list[dict]:
+    """meta.json's ``experiments``: each one's name, robot, settings and times."""
+    return [{"name": r.cfg["experiment"]["name"], "robot": r.cfg["robot"]["name"], "settings": r.overrides,
+             "compile_s": r.compile_s, "run_s": r.run_s, "run_steps": r.run_steps} for r in all_results]
 
 
 def write_final(out: Path, all_results, meta: dict, log) -> dict:
@@ -290,9 +296,7 @@ def merge_folders(args, argv, log) -> int:
         meta = {"complete": False, "command": ["python", "-m", "dmarl_jax.sweep", *argv],
                 "merged_from": [str(f) for f in args.merge], "shards": shards,
                 "compile_s": sum(r.compile_s for r in merged), "run_s": sum(r.run_s for r in merged),
-                "experiments": [{"name": r.cfg["experiment"]["name"], "robot": r.cfg["robot"]["name"],
-                                 "settings": r.overrides, "compile_s": r.compile_s, "run_s": r.run_s,
-                                 "run_steps": r.run_steps} for r in merged]}
+                "experiments": _experiments_meta(merged)}
         write_final(out, merged, meta, log)
     except OSError as err:
         print(f"error: cannot write {err.filename or out}: {err.strerror or err}", file=sys.stderr)
@@ -365,9 +369,7 @@ def run_folder(args, argv, out: Path, loaded, p, manifest, log) -> int:
             compile_s=sum(s.get("compile_s", 0.0) for s in sessions),
             run_s=sum(r.run_s for r in all_results),
             resumed=len(sessions) - 1,
-            experiments=[{"name": r.cfg["experiment"]["name"], "robot": r.cfg["robot"]["name"],
-                          "settings": r.overrides, "compile_s": r.compile_s, "run_s": r.run_s,
-                          "run_steps": r.run_steps} for r in all_results])
+            experiments=_experiments_meta(all_results))
         write_final(out, all_results, meta, log)
     except KeyboardInterrupt:
         if meta.get("sessions"):

@@ -89,7 +89,7 @@ N_SHAPES = [0.5, 1.0, 2.0, 3.0, 5.0]
 HEAD = metrics.DEFAULT_DEFINITION
 plt.rcParams.update({"figure.dpi": 72, "savefig.dpi": 72})
 
-# The main job's protocols (docs/protocol.md), at this notebook's size.
+# The main job's protocols (docs/paper_setup.md), at this notebook's size.
 base = {}
 for robot, file in [("planar", "paper_planar.toml"), ("scara", "paper_scara.toml")]:
     cfg = C.load(builtin_config_path(file))

@@ -155,10 +155,10 @@ def check_dh(r: dict, J: int, source: str):
         if isinstance(r[k], list) and len(r[k]) != J:
             raise ConfigError(f"{source}: robot.{k} has {len(r[k])} entries; robot.joint_types {types!r} has {J} "
                               f"joints")
-    # The limits as robots.dh fills them in: [-pi, pi] revolute, [0, 1] prismatic.
-    prismatic = np.asarray([c == "P" for c in types])
-    lo = np.where(prismatic, 0.0, -math.pi) if r["lower"] is None else np.broadcast_to(np.asarray(r["lower"], float), (J,))
-    hi = np.where(prismatic, 1.0, math.pi) if r["upper"] is None else np.broadcast_to(np.asarray(r["upper"], float), (J,))
+    # The limits as robots.dh fills them in.
+    default_lo, default_hi = robots.default_limits(types)
+    lo = np.broadcast_to(np.asarray(default_lo if r["lower"] is None else r["lower"], float), (J,))
+    hi = np.broadcast_to(np.asarray(default_hi if r["upper"] is None else r["upper"], float), (J,))
     if np.any(lo > hi):
         raise ConfigError(f"{source}: robot.lower {lo.tolist()} exceeds robot.upper {hi.tolist()} at joint "
                           f"{int(np.argmax(lo > hi))}")
@@ -238,11 +238,9 @@ def max_distance(cfg: dict) -> float:
         # beyond its limits.
         robot = build.make_robot(cfg)
         J = robot.n_joints
-        lo = robot.lower if e["goal_q_low"] is None else np.broadcast_to(e["goal_q_low"], (J,))
-        hi = robot.upper if e["goal_q_high"] is None else np.broadcast_to(e["goal_q_high"], (J,))
-        travel = np.maximum(np.abs(np.asarray(lo, np.float64)), np.abs(np.asarray(hi, np.float64)))
-        links = np.abs(np.asarray(robot.a, np.float64)) + np.abs(np.asarray(robot.d, np.float64))
-        goal = float(np.sum(links) + np.sum(np.where(np.asarray(robot.prismatic), travel, 0.0)))
+        lo = None if e["goal_q_low"] is None else np.broadcast_to(e["goal_q_low"], (J,))
+        hi = None if e["goal_q_high"] is None else np.broadcast_to(e["goal_q_high"], (J,))
+        goal = robots.reach_bound(robot, lo, hi)
     else:
         z = reach if e["goal_z"] == "home" else abs(e["goal_z"])
         goal = math.hypot(max(abs(e["goal_r_low"]), abs(e["goal_r_high"])), z)

@@ -62,19 +62,16 @@ def joint_bins(robot: Robot, q: jnp.ndarray, n_bins, angle_mode: str) -> jnp.nda
     if isinstance(n_bins, tuple):
         if len(n_bins) != q.shape[-1]:
             raise ValueError(f"n_bins has {len(n_bins)} entries for {q.shape[-1]} joints")
-        nb = jnp.asarray([max(b, 1) for b in n_bins], jnp.float32)
-        x = joint_features(robot, q, angle_mode)
-        lo = jnp.where(robot.prismatic, robot.lower, -jnp.pi)
-        hi = jnp.where(robot.prismatic, robot.upper, jnp.pi)
-        frac = (x - lo) / jnp.maximum(hi - lo, 1e-12)
-        return jnp.clip(jnp.floor(frac * nb), 0, nb - 1).astype(jnp.int32)
-    if n_bins <= 1:
+        counts = jnp.asarray([max(b, 1) for b in n_bins], jnp.float32)
+    elif n_bins <= 1:
         return jnp.zeros(q.shape, jnp.int32)
+    else:
+        counts = n_bins
     x = joint_features(robot, q, angle_mode)
     lo = jnp.where(robot.prismatic, robot.lower, -jnp.pi)
     hi = jnp.where(robot.prismatic, robot.upper, jnp.pi)
     frac = (x - lo) / jnp.maximum(hi - lo, 1e-12)
-    return jnp.clip(jnp.floor(frac * n_bins), 0, n_bins - 1).astype(jnp.int32)
+    return jnp.clip(jnp.floor(frac * counts), 0, counts - 1).astype(jnp.int32)
 
 
 def observe(robot: Robot, q, pos, goal, dead_zone, n_bins, angle_mode: str) -> jnp.ndarray:

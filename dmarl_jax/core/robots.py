@@ -136,6 +136,13 @@ def scara(d4_max: float = 2.0) -> Robot:
 JOINT_TYPES = "RP"  # revolute, prismatic
 
 
+def default_limits(joint_types: str) -> tuple[list[float], list[float]]:
+    """(lower, upper) of a ``dh`` robot whose limits are not given:
+    [-pi, pi] for a revolute joint, [0, 1] for a prismatic one."""
+    prismatic = [c == "P" for c in joint_types]
+    return [0.0 if p else -np.pi for p in prismatic], [1.0 if p else np.pi for p in prismatic]
+
+
 def dh(a: Sequence[float], alpha: Sequence[float], d: Sequence[float], theta: Sequence[float],
        joint_types: str, lower: Sequence[float] | None = None, upper: Sequence[float] | None = None,
        home: Sequence[float] | None = None, continuous: bool = False) -> Robot:
@@ -160,8 +167,9 @@ def dh(a: Sequence[float], alpha: Sequence[float], d: Sequence[float], theta: Se
     if J < 1 or any(c not in JOINT_TYPES for c in joint_types):
         raise ValueError(f"joint_types must be a non-empty string of R and P, got {joint_types!r}")
     prismatic = [c == "P" for c in joint_types]
-    lower = [0.0 if p else -np.pi for p in prismatic] if lower is None else list(lower)
-    upper = [1.0 if p else np.pi for p in prismatic] if upper is None else list(upper)
+    default_lower, default_upper = default_limits(joint_types)
+    lower = default_lower if lower is None else list(lower)
+    upper = default_upper if upper is None else list(upper)
     if home is None:
         home = [min(max(0.0, lo), hi) for lo, hi in zip(lower, upper)]
     home = list(home)
@@ -194,12 +202,14 @@ def puma560() -> Robot:
               joint_types="RRRRRR", lower=lim[:, 0], upper=lim[:, 1], home=[0.0] * 6)
 
 
-def reach_bound(robot: Robot) -> float:
+def reach_bound(robot: Robot, lower=None, upper=None) -> float:
     """An upper bound on the end effector's distance from the base: the sum
     of every link's |a| and |d|, plus each prismatic joint's largest
-    travel."""
+    travel within [lower, upper] (default: its limits)."""
+    lower = robot.lower if lower is None else lower
+    upper = robot.upper if upper is None else upper
     a, d = np.abs(np.asarray(robot.a, np.float64)), np.abs(np.asarray(robot.d, np.float64))
-    travel = np.maximum(np.abs(np.asarray(robot.lower, np.float64)), np.abs(np.asarray(robot.upper, np.float64)))
+    travel = np.maximum(np.abs(np.asarray(lower, np.float64)), np.abs(np.asarray(upper, np.float64)))
     return float(np.sum(a + d) + np.sum(np.where(np.asarray(robot.prismatic), travel, 0.0)))
 
 

@@ -174,7 +174,11 @@ def load_experiments(folder) -> list[ExperimentResult]:
       store.ResultsError: the sweep has not finished, or a file is damaged.
     """
     folder = Path(folder)
-    loaded = store.load(folder)
+    return _experiments(folder, store.load(folder))
+
+
+def _experiments(folder: Path, loaded: dict) -> list[ExperimentResult]:
+    """:func:`load_experiments` of a folder already read by store.load."""
     shard = parse_shard(loaded["meta"].get("shard"))
     out = []
     for exp in loaded["meta"]["experiments"]:
@@ -204,12 +208,13 @@ def merge(folders) -> tuple[list[ExperimentResult], list[str]]:
     parts = []
     for f in map(Path, folders):
         try:
-            shard = parse_shard(store.load(f)["meta"].get("shard"))
+            loaded = store.load(f)
         except store.ResultsError as err:
             raise FolderError(f"--merge: {err}") from None
+        shard = parse_shard(loaded["meta"].get("shard"))
         if shard is None:
             raise FolderError(f"--merge: {f} holds a whole sweep, not a shard (--shard K/N)")
-        parts.append((shard, f, load_experiments(f)))
+        parts.append((shard, f, _experiments(f, loaded)))
     n = {s[1] for s, _, _ in parts}
     ks = sorted(s[0] for s, _, _ in parts)
     if len(n) != 1 or ks != list(range(next(iter(n)))):

@@ -188,6 +188,12 @@ def _draw_arm(ax, pts: np.ndarray, planar: bool, *, color="black", alpha=1.0, pe
     ax.plot(pts[:-1, 0], pts[:-1, 1], pts[:-1, 2], "o", color="white", mec=color, ms=4, alpha=alpha)
 
 
+def _unit(robot: Robot) -> float:
+    """A drawing's margins in units of the arm's size: 1 on the paper's
+    40-unit SCARA."""
+    return max(robots.reach_bound(robot), 1e-6) / 40.0
+
+
 def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None = None,
               success=None, title: str | None = None, legend: str | None = "best",
               view: tuple[float, float] = (50.0, -100.0)):
@@ -222,8 +228,7 @@ def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None 
     all_pts = [arm_points(robot, p[0]) for p in paths[:1] if len(p)]
     all_pts += [arm_points(robot, e) for e in ends if e is not None]
     pedestal = 0.0
-    # Margins in units of the arm's size (1 on the paper's 40-unit SCARA).
-    unit = max(robots.reach_bound(robot), 1e-6) / 40.0
+    unit = _unit(robot)
     if not planar:
         zs = np.concatenate([p[:, 2] for p in all_pts] + [trace_goal[:, 2]])
         pedestal = float(zs.min()) - 0.25 * max(unit, float(np.ptp(zs)) + 4.0 * unit)
@@ -554,7 +559,7 @@ def animate_arm(robot: Robot, paths, goals, out_path, *, tolerance: float | None
     FigureCanvasAgg(fig)
     ax = fig.add_subplot() if planar else fig.add_subplot(projection="3d")
     bounds = np.concatenate([pts_all.reshape(-1, 3), goals])
-    pad = 2.0 * max(robots.reach_bound(robot), 1e-6) / 40.0  # 2 on the paper's 40-unit SCARA
+    pad = 2.0 * _unit(robot)
     lo, hi = bounds.min(axis=0) - pad, bounds.max(axis=0) + pad
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])

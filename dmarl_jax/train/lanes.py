@@ -80,6 +80,14 @@ def auto_lanes(n_runs: int, platform: str, n_devices: int) -> int | None:
     return CPU_LANES
 
 
+def lanes_for(n_runs: int, lanes: int | None | str = "auto") -> int | None:
+    """The lanes :func:`make_train_batch` runs ``n_runs`` runs on in this
+    process (its ``lanes`` argument resolved): None for one lane per run,
+    else at least 2 and fewer than ``n_runs``."""
+    L = auto_lanes(n_runs, jax.default_backend(), jax.device_count()) if lanes == "auto" else lanes
+    return None if L is None or L >= n_runs else max(int(L), 2)
+
+
 def make_train_batch(spec: TrainSpec, lanes: int | None | str = "auto"):
     """Returns ``train_batch(keys [N], params [N, ...]) -> TrainResult [N]``.
 
@@ -170,10 +178,10 @@ def make_train_batch(spec: TrainSpec, lanes: int | None | str = "auto"):
             # the run twice keeps its numbers bit-identical to any batch.
             pair = jax.tree.map(lambda x: jnp.concatenate([x, x]), (keys, params))
             return jax.tree.map(lambda x: x[:1], run_all(*pair))
-        L = auto_lanes(N, jax.default_backend(), jax.device_count()) if lanes == "auto" else lanes
-        if L is None or L >= N:
+        L = lanes_for(N, lanes)
+        if L is None:
             return run_all(keys, params)
-        return run_lanes(keys, params, max(int(L), 2))
+        return run_lanes(keys, params, L)
 
     return train_batch
 

@@ -1,5 +1,5 @@
 """Forward kinematics against closed forms (paper eqs. 6 and 7, with the
-erratum of eq. 7, docs/protocol.md) and a float64 NumPy DH product."""
+erratum of eq. 7, docs/paper_setup.md) and a float64 NumPy DH product."""
 
 import numpy as np
 import pytest
