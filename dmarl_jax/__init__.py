@@ -9,6 +9,7 @@ The package is layered; each layer imports only the ones above it here:
 - ``config``: the TOML schema, its checks, sweep grids, the build of specs and params;
 - ``engine``: plans, execution, sharding, the results store, controllers;
 - ``report``: metrics, tables, figures;
+- ``cli_common``: what the command lines share (one-line argument errors);
 - ``sweep``, ``control``, ``plots``: the command lines.
 
 ``dmarl_jax.env``, ``dmarl_jax.robots``, ``dmarl_jax.kinematics`` and

@@ -4,26 +4,50 @@ trains the config's restarts, keeps the one that did best in training
 policy to N fresh random goals; ``--load FILE.npz`` skips the training;
 ``--gif FILE.gif`` animates the arm over consecutive goals. Every learner
 and architecture that training accepts works here.
+
+Whatever would refuse the run is checked before any training: the memory
+and time of the goals' rollouts (:func:`dmarl_jax.engine.controller.check_goals`)
+and where the files go (:mod:`dmarl_jax.engine.paths`). ``--save`` and
+``--gif`` write atomically and replace only a file this command wrote (a
+controller file; a GIF carrying :data:`GIF_MARK`).
 """
 
 from __future__ import annotations
 
-import argparse
+import os
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import jax
 
 from dmarl_jax import config as C
 from dmarl_jax.agents.base import TIE_BREAKS
-from dmarl_jax.engine import controller as ctl
+from dmarl_jax.cli_common import OneLineParser, command, int_in
+from dmarl_jax.engine import controller as ctl, files
 from dmarl_jax.engine.controller import Controller, ControllerFileError
+from dmarl_jax.engine.paths import PathError, check_new_file
+from dmarl_jax.engine.plan import PlanError
 from dmarl_jax.train.greedy import Reach
+
+#: The seeds of the test goals: jax.random.key keeps 32 bits of a seed, so
+#: every larger (or negative) one would repeat one of these.
+MAX_SEED = 2**32 - 1
+#: Consecutive goals of an animation (the paper's figures show 4).
+MAX_GIF_GOALS = 100
+#: Frames of an animation (every frame is held in memory until the GIF is
+#: written; 1,000 frames are a minute at 15 frames per second).
+MAX_GIF_FRAMES = 1000
+#: The comment every animation of this command carries (a GIF89a comment
+#: extension right after the header and colour table): an existing --gif
+#: target is replaced only when it has it.
+GIF_MARK = b"written by python -m dmarl_jax.control"
 
 
 def parse_args(argv):
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="python -m dmarl_jax.control",
         description="Train (or load) per-joint Q tables and use their greedy policy as a "
                     "controller: reach N fresh random goals and report success and steps.")
@@ -32,18 +56,29 @@ def parse_args(argv):
     src.add_argument("--load", metavar="FILE.npz", help="a controller saved with --save")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value before training (repeatable)")
-    p.add_argument("--goals", type=int, default=100, metavar="N", help="fresh random goals (default 100)")
-    p.add_argument("--seed", type=int, default=1,
-                   help="seed of the test goals (default 1; training uses the config's seed)")
+    p.add_argument("--goals", type=int_in(1), default=100, metavar="N",
+                   help="fresh random goals (default 100; at most what fits the memory budget)")
+    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=1,
+                   help=f"seed of the test goals, 0 to {MAX_SEED} (default 1; training uses the config's seed)")
     p.add_argument("--tie-break", choices=TIE_BREAKS, default="first",
                    help="equal Q values: lowest action index (default) or random")
-    p.add_argument("--save", metavar="FILE.npz", help="write the trained controller here")
-    p.add_argument("--gif", metavar="FILE.gif", help="animate the arm over consecutive goals")
-    p.add_argument("--gif-goals", type=int, default=4, metavar="N",
-                   help="consecutive goals in the animation (default 4)")
-    p.add_argument("--gif-frames", type=int, default=120, metavar="N",
-                   help="frames of the animation, subsampled evenly from the steps (default 120)")
-    return p.parse_args(argv)
+    p.add_argument("--save", metavar="FILE.npz",
+                   help="write the trained controller here (replaces only a controller file)")
+    p.add_argument("--gif", metavar="FILE.gif",
+                   help="animate the arm over consecutive goals (replaces only an animation of this command)")
+    p.add_argument("--gif-goals", type=int_in(1, MAX_GIF_GOALS), default=4, metavar="N",
+                   help=f"consecutive goals in the animation, 1 to {MAX_GIF_GOALS} (default 4)")
+    p.add_argument("--gif-frames", type=int_in(1, MAX_GIF_FRAMES), default=120, metavar="N",
+                   help=f"frames of the animation, subsampled evenly from the steps, 1 to {MAX_GIF_FRAMES} "
+                        "(default 120)")
+    args = p.parse_args(argv)
+    if args.load and args.set:
+        p.error("--set applies to training; it cannot change a loaded controller")
+    if args.load and args.save:
+        p.error("--save writes a trained controller: it takes --config, not --load")
+    if args.save and args.gif and os.path.realpath(args.save) == os.path.realpath(args.gif):
+        p.error(f"--save and --gif name the same file {args.save}")
+    return args
 
 
 def _config_from_args(args) -> dict:
@@ -59,20 +94,119 @@ def _stats_line(label: str, r: Reach) -> str:
             f"final distance: median {np.median(r.final_distance):.2f}")
 
 
-def main(argv=None) -> int:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
-    if min(args.goals, args.gif_goals, args.gif_frames) < 1:
-        print("error: --goals, --gif-goals and --gif-frames must be >= 1", file=sys.stderr)
-        return 2
+# -- the animation's mark ------------------------------------------------------------
+
+def _gif_body(data: bytes) -> int | None:
+    """Where a GIF's first block after the header, the logical screen
+    descriptor and the global colour table starts (None: not a GIF)."""
+    if len(data) < 13 or data[:6] not in (b"GIF87a", b"GIF89a"):
+        return None
+    packed = data[10]
+    start = 13 + (3 * 2 ** ((packed & 7) + 1) if packed & 0x80 else 0)
+    return start if start <= len(data) else None
+
+
+def _mark_block() -> bytes:
+    return b"\x21\xfe" + bytes([len(GIF_MARK)]) + GIF_MARK + b"\x00"
+
+
+def mark_gif(data: bytes) -> bytes:
+    """The GIF ``data`` with :data:`GIF_MARK` as a comment extension where
+    :func:`is_marked_gif` looks for it (a GIF87a becomes GIF89a, the version
+    that has comments); image data and frames are unchanged.
+
+    Raises:
+      ValueError: ``data`` is not a GIF.
+    """
+    start = _gif_body(data)
+    if start is None:
+        raise ValueError("mark_gif: not a GIF")
+    return b"GIF89a" + data[6:start] + _mark_block() + data[start:]
+
+
+def is_marked_gif(data: bytes) -> bool:
+    """True when ``data`` begins like a GIF :func:`mark_gif` marked (the
+    first bytes of a file are enough)."""
+    start = _gif_body(data)
+    return start is not None and data[start:start + len(_mark_block())] == _mark_block()
+
+
+def _is_own_gif(path) -> bool:
     try:
+        with open(path, "rb") as f:
+            return is_marked_gif(f.read(13 + 3 * 256 + len(_mark_block())))
+    except OSError:
+        return False
+
+
+def check_targets(args) -> None:
+    """Refuses, before any work, a --save or --gif that cannot be written or
+    that names a file this library did not write.
+
+    Raises:
+      PathError: one line naming the flag, the path and why.
+    """
+    if args.save:
+        check_new_file(args.save, "--save")
+        if os.path.lexists(args.save) and not ctl.is_controller_file(args.save):
+            raise PathError(f"--save {args.save}: exists and is not a dmarl_jax controller file; it is left as "
+                            f"it is (remove it or choose another name)")
+    if args.gif:
+        _check_gif(args.gif)
+
+
+def _check_gif(path) -> None:
+    check_new_file(path, "--gif")
+    if os.path.lexists(path) and not _is_own_gif(path):
+        raise PathError(f"--gif {path}: exists and is not an animation written by this command; it is left "
+                        f"as it is (remove it or choose another name)")
+
+
+def write_gif(path, draw) -> Path:
+    """Writes the animation ``draw(tmp)`` draws, marked with
+    :data:`GIF_MARK`, to ``path`` atomically: drawn into a temporary file
+    of the same folder (removed afterwards, also on failure), marked, then
+    renamed over ``path``.
+
+    Raises:
+      PathError: ``path`` has become a file this command did not write.
+      OSError: it cannot be written.
+    """
+    path = Path(path)
+    _check_gif(path)
+    fd, tmp = tempfile.mkstemp(prefix=f"{files.TEMP_PREFIX}animation.", suffix=".gif", dir=path.parent)
+    os.close(fd)
+    try:
+        draw(tmp)
+        files.atomic_write_bytes(path, mark_gif(Path(tmp).read_bytes()))
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+# -- the command -----------------------------------------------------------------------
+
+def _run(args) -> int:
+    try:
+        check_targets(args)
         if args.load:
-            if args.set:
-                raise C.ConfigError("--set applies to training; it cannot change a loaded controller")
             ctrl = Controller.load(args.load)
+            cfg, restarts = ctrl.cfg, 1
+        else:
+            cfg = ctl.one_setting(_config_from_args(args))
+            restarts = cfg["experiment"]["restarts"]
+        # Before any work: the test goals from home, in a row and, after
+        # training, over every restart's tables; the animation's recorded goals.
+        tspec = C.train_spec(cfg)
+        ctl.check_goals(tspec, args.goals, tables=max(1, restarts),
+                        episodes_per_goal=2 + (2 * restarts if restarts > 1 else 0))
+        if args.gif:
+            ctl.check_goals(tspec, args.gif_goals, flag="--gif-goals", record=True)
+        if args.load:
             print(f"loaded {args.load}: {ctrl.cfg['experiment']['name']} ({ctrl.cfg['robot']['name']}), "
                   f"restart {ctrl.info.get('restart', '?')}")
         else:
-            cfg = _config_from_args(args)
             t0 = time.perf_counter()
             ctrl, res = ctl.train(cfg)
             i = ctrl.info
@@ -81,8 +215,12 @@ def main(argv=None) -> int:
                   f"(success {i['train_final_success']:.0%} over its last 10 training episodes)")
             if args.save:
                 print(f"saved {ctrl.save(args.save)}")
-    except (C.ConfigError, ControllerFileError, ValueError, OSError) as err:
+    except (C.ConfigError, ControllerFileError, PathError, PlanError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"error: {err.filename2 or err.filename or args.load or args.save}: {err.strerror or err}",
+              file=sys.stderr)
         return 2
 
     spec, params = ctrl.spec.env, ctrl.params
@@ -114,11 +252,25 @@ def main(argv=None) -> int:
 
         gif_goals = ctl.sample_goals(ctrl.cfg, k_gif, args.gif_goals)
         run = ctrl.follow(gif_goals, tie_break=args.tie_break, key=k_ties, record=True)
-        out = figures.animate_arm(params.robot, run.path, gif_goals, args.gif,
-                                tolerance=float(params.tolerance), max_frames=args.gif_frames,
+
+        def draw(tmp):
+            figures.animate_arm(params.robot, run.path, gif_goals, tmp, tolerance=float(params.tolerance),
+                                max_frames=args.gif_frames,
                                 title=f"{ctrl.cfg['experiment']['name']}: greedy controller")
+
+        try:
+            out = write_gif(args.gif, draw)
+        except PathError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        except OSError as err:
+            print(f"error: --gif {args.gif}: cannot write it: {err.strerror or err}", file=sys.stderr)
+            return 2
         print(f"animation written to {out} ({int(run.success.sum())}/{args.gif_goals} goals reached)")
     return 0
+
+
+main = command(parse_args, _run, "no file was left half-written")
 
 
 if __name__ == "__main__":

@@ -5,33 +5,90 @@ it."""
 
 from __future__ import annotations
 
-import argparse
 import sys
+from pathlib import Path
 
+import numpy as np
+
+from dmarl_jax import config as C
+from dmarl_jax.cli_common import OneLineParser, command, int_in
 from dmarl_jax.engine import folder, store
-from dmarl_jax.report import figures
+from dmarl_jax.engine.paths import PathError, check_folder
+
+#: The highest --dpi (a sweep's curves at 1,000 dpi are a 9,600 x 3,600 image).
+MAX_DPI = 1000
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m dmarl_jax.plots",
-                                description="Write the figures of a results folder.")
+class PlotsError(ValueError):
+    """A results folder's arrays cannot be drawn (one line)."""
+
+
+def parse_args(argv):
+    p = OneLineParser(prog="python -m dmarl_jax.plots", description="Write the figures of a results folder.")
     p.add_argument("results", metavar="RESULTS_DIR", help="a folder written by python -m dmarl_jax.sweep")
     p.add_argument("--out", metavar="DIR", help="where to write the PNGs (default: RESULTS_DIR/plots)")
-    p.add_argument("--dpi", type=int, default=100)
-    args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    p.add_argument("--dpi", type=int_in(1, MAX_DPI), default=100, metavar="N",
+                   help=f"resolution of the PNGs, 1 to {MAX_DPI} (default 100)")
+    return p.parse_args(argv)
+
+
+def check_arrays(res, results) -> None:
+    """Refuses an experiment whose arrays the figures cannot be drawn from:
+    ``steps`` and ``success`` [settings, restarts, episodes] of one shape,
+    one row per setting of its config, and ``trace_goal`` beside any
+    ``trace_q``.
+
+    Raises:
+      PlotsError: naming the folder's results.npz, the experiment and the array.
+    """
+    name = res.cfg["experiment"]["name"]
+    where = f"{Path(results) / 'results.npz'}: experiment {name}"
+    a = res.arrays
+    for k in ("steps", "success"):
+        if k not in a:
+            raise PlotsError(f"{where} has no {name}.{k} array; rewrite it with "
+                             f"python -m dmarl_jax.sweep --resume {results}")
+    want = (len(res.overrides),)
+    if a["steps"].ndim != 3 or a["steps"].shape != a["success"].shape or a["steps"].shape[:1] != want:
+        raise PlotsError(f"{where}: steps {a['steps'].shape} and success {a['success'].shape} must both be "
+                         f"[{want[0]} settings, restarts, episodes]")
+    if min(a["steps"].shape) < 1:
+        raise PlotsError(f"{where}: steps {a['steps'].shape} holds no episode")
+    numeric = [a[k].dtype == bool or np.issubdtype(a[k].dtype, np.number) for k in ("steps", "success")]
+    if not all(numeric):
+        raise PlotsError(f"{where}: steps ({a['steps'].dtype}) and success ({a['success'].dtype}) must be numbers")
+    if "trace_q" in a and "trace_goal" not in a:
+        raise PlotsError(f"{where} has {name}.trace_q but no {name}.trace_goal")
+
+
+def _run(args) -> int:
+    out = Path(args.out) if args.out else Path(args.results) / "plots"
     try:
         experiments = folder.load_experiments(args.results)
-    except store.IncompleteResultsError as err:
+        for res in experiments:
+            check_arrays(res, args.results)
+        check_folder(out, "--out" if args.out else None)
+    except (store.ResultsError, C.ConfigError, folder.FolderError, PlotsError, PathError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    except (OSError, KeyError, ValueError) as err:
-        print(f"error: {args.results}: cannot read it as a results folder ({err})", file=sys.stderr)
+    except (OSError, KeyError, ValueError, TypeError) as err:
+        print(f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})",
+              file=sys.stderr)
         return 2
-    out = args.out or f"{args.results}/plots"
-    for res in experiments:
-        for path in figures.write_experiment_figures(out, res, dpi=args.dpi):
-            print(path)
+    from dmarl_jax.report import figures  # noqa: PLC0415 (matplotlib only once there is something to draw)
+
+    try:
+        for res in experiments:
+            for path in figures.write_experiment_figures(out, res, dpi=args.dpi):
+                print(path)
+    except OSError as err:
+        # A failed rename names the temporary file first and the figure second.
+        print(f"error: cannot write {err.filename2 or err.filename or out}: {err.strerror or err}", file=sys.stderr)
+        return 2
     return 0
+
+
+main = command(parse_args, _run, "every figure written is whole")
 
 
 if __name__ == "__main__":

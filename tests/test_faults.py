@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from dmarl_jax import config as C, sweep
-from dmarl_jax.config import grids as grid
-from dmarl_jax.engine import execute, store as results
+from dmarl_jax.engine import execute, files, store as results
 from dmarl_jax.report import tables
 from dmarl_jax.sweep import builtin_config_path
 
@@ -34,7 +33,7 @@ def expected():
         cfg = C.set_value(cfg, k, C.parse_value(v))
     res = execute.run_experiment(cfg, chunk_runs=8)
     arrays = {f"smoke.{k}": v for k, v in res.arrays.items()}
-    return arrays, results.csv_text(tables.summary_rows(res))
+    return arrays, files.csv_text(tables.summary_rows(res))
 
 
 def check_folder(folder: Path, want_arrays, want_csv):
@@ -128,22 +127,22 @@ def test_sigkill_at_random_moments_then_resume(tmp_path):
 
 def test_a_crash_while_writing_the_final_files_leaves_the_folder_incomplete(tmp_path, monkeypatch, capsys):
     folder = tmp_path / "crash"
-    real = results.atomic_save_npz
+    real = files.atomic_write_bytes
 
-    def crash_on_results(path, arrays, compress=False):
+    def crash_on_results(path, data):
         if Path(path).name == "results.npz":
-            real(path, arrays, compress)  # written, but meta.json not yet
+            real(path, data)  # written, but meta.json not yet
             raise KeyboardInterrupt
-        return real(path, arrays, compress)
+        return real(path, data)
 
-    monkeypatch.setattr(results, "atomic_save_npz", crash_on_results)
+    monkeypatch.setattr(files, "atomic_write_bytes", crash_on_results)
     argv = ["--config", SMOKE, "--chunk-runs", "4", "--out", str(folder), "--quiet"]
     assert sweep.main(argv) == 130
     assert (folder / "results.npz").exists() and (folder / "summary.csv").exists()
     assert not results.is_complete(folder)
     with pytest.raises(results.IncompleteResultsError):
         results.load(folder)
-    monkeypatch.setattr(results, "atomic_save_npz", real)
+    monkeypatch.setattr(files, "atomic_write_bytes", real)
     assert sweep.main(["--resume", str(folder), "--quiet"]) == 0
     loaded = results.load(folder)
     ref = execute.run_experiment(C.load(SMOKE), chunk_runs=4)

@@ -9,7 +9,7 @@ import dmarl_jax
 
 ROOT = Path(dmarl_jax.__file__).parent
 #: Lowest first; the command lines (top-level modules) sit above everything.
-LAYERS = ("core", "agents", "train", "config", "engine", "report")
+LAYERS = ("core", "agents", "train", "config", "engine", "report", "cli_common")
 CLI = ("sweep", "control", "plots")
 
 

@@ -103,12 +103,16 @@ def raw_configs(draw):
     elif draw(st.booleans()):
         robot["lengths"] = draw(st.lists(f32(0.1, 10), min_size=J, max_size=J))
         robot["joints"] = draw(st.sampled_from(["continuous", "clipped"]))
-    r_lo, r_hi = sorted(draw(st.lists(f32(0, 50), min_size=2, max_size=2)))
+    # Annulus goals within the arm's reach (farther ones are refused): the SCARA's 40, a planar
+    # arm's summed link lengths (23.375 by default); goal heights the tool reaches.
+    reach = sum(robot["lengths"]) if "lengths" in robot else (40.0 if name == "scara" else 23.375)
+    r_lo, r_hi = sorted(draw(st.lists(f32(0, reach), min_size=2, max_size=2)))
+    goal_z = f32(-robot["d4_max"], 0.0) if name == "scara" else st.just(0.0)
     env = {"max_steps": draw(st.integers(1, 2000)), "tolerance": draw(f32(1e-3, 10)),
            "start": draw(st.sampled_from(["home", "continue"])),
            "goal": draw(st.sampled_from(["joints", "annulus"])), "goal_r_low": r_lo, "goal_r_high": r_hi,
            "first_quadrant": draw(st.booleans()),
-           "goal_z": draw(st.one_of(st.just("home"), f32(-10, 10)))}
+           "goal_z": draw(st.one_of(st.just("home"), goal_z))}
     if draw(st.booleans()):
         lo = draw(st.lists(f32(-3, 0), min_size=J, max_size=J))
         env["goal_q_low"], env["goal_q_high"] = lo, [x + draw(f32(0, 3)) for x in lo]

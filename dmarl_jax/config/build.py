@@ -5,6 +5,7 @@ values the config names) and the traced :class:`~dmarl_jax.train.spec.Params`.""
 from __future__ import annotations
 
 import numpy as np
+import jax
 import jax.numpy as jnp
 
 from dmarl_jax.agents import architectures, learners
@@ -108,19 +109,41 @@ def static_key(cfg: dict) -> tuple:
 
 
 def _per_joint(value, J):
-    arr = np.asarray(value, np.float32)
-    return jnp.asarray(np.broadcast_to(arr, (J,)).copy())
+    return np.broadcast_to(np.asarray(value, np.float32), (J,)).copy()
 
 
-def params(cfg: dict) -> Params:
-    """The traced part of a config, as float32 arrays."""
-    robot = make_robot(cfg)
+#: Robots built for :func:`params`, with their home tool height, by robot
+#: section (a sweep's settings mostly share one); cleared when full.
+_ROBOTS: dict = {}
+_ROBOTS_MAX = 1024
+
+
+def _robot_and_home_z(cfg: dict) -> tuple[robots.Robot, np.ndarray]:
+    key = repr(sorted(cfg["robot"].items()))
+    hit = _ROBOTS.get(key)
+    if hit is None:
+        if len(_ROBOTS) >= _ROBOTS_MAX:
+            _ROBOTS.clear()
+        robot = make_robot(cfg)
+        home_z = np.asarray(position_single(robot, robot.home)[2], np.float32)
+        hit = _ROBOTS[key] = (jax.tree.map(np.asarray, robot), home_z)
+    return hit
+
+
+def params(cfg: dict, host: bool = False) -> Params:
+    """The traced part of a config, as float32 arrays: JAX arrays, or with
+    ``host`` NumPy arrays (the sweep planner stacks many settings' leaves;
+    there the robot's are shared between configs of one robot section)."""
+    robot, home_z = _robot_and_home_z(cfg)
     J = robot.n_joints
     e, rw, ag = cfg["env"], cfg["reward"], cfg["agent"]
-    f32 = lambda x: jnp.asarray(x, jnp.float32)
+
+    def f32(x):
+        return np.asarray(x, np.float32)
+
     lo = robot.lower if e["goal_q_low"] is None else _per_joint(e["goal_q_low"], J)
     hi = robot.upper if e["goal_q_high"] is None else _per_joint(e["goal_q_high"], J)
-    goal_z = position_single(robot, robot.home)[2] if e["goal_z"] == "home" else f32(e["goal_z"])
+    goal_z = home_z if e["goal_z"] == "home" else f32(e["goal_z"])
     pick = lambda k, fallback: rw[k] if rw[k] is not None else rw[fallback]
     reward = RewardParams(
         goal_beta=f32(pick("goal_beta", "beta")), goal_n=f32(pick("goal_n", "n")),
@@ -133,7 +156,7 @@ def params(cfg: dict) -> Params:
     )
     env_params = EnvParams(
         robot=robot,
-        increments=jnp.asarray(np.atleast_1d(cfg["actions"]["increments"]).astype(np.float32)),
+        increments=np.atleast_1d(cfg["actions"]["increments"]).astype(np.float32),
         step_size=_per_joint(cfg["actions"]["step"], J),
         tolerance=f32(e["tolerance"]), dead_zone=f32(cfg["observation"]["dead_zone"]),
         goal_q_low=lo, goal_q_high=hi,
@@ -148,4 +171,5 @@ def params(cfg: dict) -> Params:
         q_init=f32(ag["q_init"]), lenient_k=f32(ag["lenient_k"]),
         lenient_decay=f32(ag["lenient_decay"]), lenient_t0=f32(ag["lenient_t0"]),
     )
-    return Params(env=env_params, agent=agent)
+    out = Params(env=env_params, agent=agent)
+    return out if host else jax.tree.map(jnp.asarray, out)

@@ -3,31 +3,85 @@ TOML, and changing values (``--set``), each change validated as a whole."""
 
 from __future__ import annotations
 
+import re
 import tomllib
 from pathlib import Path
 
 from dmarl_jax.config import grids
-from dmarl_jax.config.checks import check_settings, validate
-from dmarl_jax.config.schema import ConfigError, coerce, field_of
+from dmarl_jax.config.checks import Progress, check_settings, validate
+from dmarl_jax.config.schema import MAX_NESTING, ConfigError, coerce, field_of, nesting_error
 
 
-def load(path) -> dict:
+def load(path, progress: Progress | None = None) -> dict:
     """Reads and validates a TOML config file.
 
+    Args:
+      path: the file.
+      progress: called with a line of text while a large sweep is checked
+        (:func:`dmarl_jax.config.checks.check_settings`); default silent.
+
     Raises:
-      ConfigError: the file is missing, unreadable, not TOML, or invalid.
+      ConfigError: the file is missing, unreadable, not TOML, nests arrays
+        too deep (:data:`~dmarl_jax.config.schema.MAX_NESTING`), or invalid.
     """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such config file")
     try:
         text = path.read_text(encoding="utf-8")
+        deep = too_deep_key(text)
+        if deep is not None:
+            raise nesting_error(f"{path}: {deep}")
         raw = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"{path}: not valid TOML: {one_line(err)}") from None
     except OSError as err:
         raise ConfigError(f"{path}: cannot read: {err.strerror or err}") from None
-    return validate(raw, str(path))
+    return validate(raw, str(path), progress)
+
+
+# What the nesting scan of TOML text stops at: strings (skipped whole),
+# comments, and the brackets of arrays, inline tables and table headers.
+_TOKEN = re.compile(r'"""|\'\'\'|["\'#\[\]{}]')
+_STRING_END = {'"': re.compile(r'(?:[^"\\\n]|\\.)*"?'), "'": re.compile(r"[^'\n]*'?"),
+               '"""': re.compile(r'(?:[^"\\]|\\.|"(?!""))*(?:"""|$)"{0,2}', re.DOTALL),
+               "'''": re.compile(r"(?:[^']|'(?!''))*(?:'''|$)'{0,2}", re.DOTALL)}
+
+
+def too_deep_key(text: str) -> str | None:
+    """The key of the first value of TOML ``text`` whose arrays or inline
+    tables nest more than :data:`~dmarl_jax.config.schema.MAX_NESTING`
+    deep (``section.key`` as written), or None. A scan of the brackets
+    outside strings and comments, without recursion: tomllib recurses once
+    per level and would exhaust Python's stack on such a value."""
+    depth, pos, n = 0, 0, len(text)
+    section, value_start = "", 0
+    while True:
+        m = _TOKEN.search(text, pos)
+        if m is None:
+            return None
+        tok, i = m.group(), m.start()
+        if tok in _STRING_END:
+            string = _STRING_END[tok].match(text, i + len(tok))  # matches, if only the empty string
+            pos = n if string is None else string.end()
+        elif tok == "#":
+            end = text.find("\n", i)
+            pos = n if end < 0 else end
+        elif tok in "]}":
+            depth, pos = max(depth - 1, 0), i + 1
+        elif depth == 0 and tok == "[" and not text[text.rfind("\n", 0, i) + 1:i].strip():
+            # A table header: the section of the keys that follow.
+            end = text.find("\n", i)
+            pos = n if end < 0 else end
+            section = text[i:pos].split("#", 1)[0].strip().strip("[]").strip()
+        else:
+            if depth == 0:
+                value_start = i
+            depth, pos = depth + 1, i + 1
+            if depth > MAX_NESTING:
+                line = text[text.rfind("\n", 0, value_start) + 1:value_start]
+                key = line.split("=", 1)[0].strip()
+                return f"{section}.{key}" if section else key
 
 
 def one_line(err) -> str:
@@ -40,8 +94,9 @@ def _sections(cfg: dict) -> dict:
     return {s: dict(v) for s, v in cfg.items() if s != "sweep"}
 
 
-def set_value(cfg: dict, dotted: str, value, source: str = "override") -> dict:
-    """A copy of ``cfg`` with ``section.key`` set to ``value`` (validated)."""
+def set_value(cfg: dict, dotted: str, value, source: str = "override", progress: Progress | None = None) -> dict:
+    """A copy of ``cfg`` with ``section.key`` set to ``value`` (validated;
+    ``progress`` as :func:`load`'s)."""
     field = field_of(dotted, source)
     section, key = dotted.split(".")
     raw = _sections(cfg)
@@ -52,28 +107,34 @@ def set_value(cfg: dict, dotted: str, value, source: str = "override") -> dict:
         # A swept key is overridden by every setting, which then stay as
         # checked; any other key changes every setting, so check them again.
         if dotted not in grids.swept_keys(cfg["sweep"]):
-            check_settings(out, source)
+            check_settings(out, source, progress)
     return out
 
 
-def with_overrides(cfg: dict, overrides: dict, source: str = "override") -> dict:
+def with_overrides(cfg: dict, overrides: dict, source: str = "override", checked: bool = False) -> dict:
     """A copy of ``cfg`` with every ``section.key`` of ``overrides`` set at
-    once, then validated (so per-joint lists may change with the robot)."""
+    once, then validated (so per-joint lists may change with the robot).
+
+    ``checked``: the combination is known to pass (a setting of a validated
+    config's sweep, which :func:`~dmarl_jax.config.checks.check_settings`
+    checked), so only the values are coerced: the same dict, without
+    checking it a second time."""
     raw = _sections(cfg)
     for dotted, value in overrides.items():
         field = field_of(dotted, source)
         section, key = dotted.split(".")
         raw[section][key] = coerce(field, value, f"{source}: {dotted}")
-    out = validate(raw, source)
+    out = raw if checked else validate(raw, source)
     if "sweep" in cfg:
         out["sweep"] = cfg["sweep"]
     return out
 
 
-def set_sweep_value(cfg: dict, key: str, value, source: str) -> dict:
+def set_sweep_value(cfg: dict, key: str, value, source: str, progress: Progress | None = None) -> dict:
     """A copy of ``cfg`` with ``sweep.<key>`` set (``--set sweep.chunk_runs=64``,
     ``--set 'sweep.grid={"agent.alpha" = [0.1, 0.3]}'``). Setting one of grid,
-    settings or random replaces the sweep's mode."""
+    settings or random replaces the sweep's mode; ``progress`` as
+    :func:`load`'s."""
     raw = grids.raw_sweep(cfg.get("sweep") or {"mode": None})
     if key in grids.MODE_KEYS:
         for k in grids.MODE_KEYS + ("samples", "sample_seed"):
@@ -81,15 +142,23 @@ def set_sweep_value(cfg: dict, key: str, value, source: str) -> dict:
     raw[key] = value
     out = dict(cfg)
     out["sweep"] = grids.validate_sweep(raw, source)
-    check_settings(out, source)
+    check_settings(out, source, progress)
     return out
 
 
-def parse_value(text: str):
+def parse_value(text: str, source: str = "--set"):
     """Parses the value of a ``--set key=value`` as a TOML value, falling back
-    to a bare string (so ``--set robot.name=scara`` works)."""
+    to a bare string (so ``--set robot.name=scara`` works).
+
+    Raises:
+      ConfigError: the value nests arrays or inline tables deeper than
+        :data:`~dmarl_jax.config.schema.MAX_NESTING` (named ``source``).
+    """
+    toml = f"v = {text}"
+    if too_deep_key(toml) is not None:
+        raise nesting_error(source)
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        return tomllib.loads(toml)["v"]
     except tomllib.TOMLDecodeError:
         return text
 
@@ -101,19 +170,19 @@ def parse_sets(items) -> list[tuple[str, object]]:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. agent.alpha=0.5")
         key, value = item.split("=", 1)
-        overrides.append((key.strip(), parse_value(value.strip())))
+        overrides.append((key.strip(), parse_value(value.strip(), f"--set {key.strip()}")))
     return overrides
 
 
-def apply_sets(cfg: dict, overrides) -> dict:
+def apply_sets(cfg: dict, overrides, progress: Progress | None = None) -> dict:
     """``cfg`` with each ``(section.key, value)`` of --set applied; a
     ``sweep.<key>`` sets the sweep. A key the sweep varies is refused (the
-    sweep's values would silently win)."""
+    sweep's values would silently win). ``progress`` as :func:`load`'s."""
     for key, value in overrides:
         if key.startswith("sweep."):
-            cfg = set_sweep_value(cfg, key.split(".", 1)[1], value, source=f"--set {key}")
+            cfg = set_sweep_value(cfg, key.split(".", 1)[1], value, source=f"--set {key}", progress=progress)
             continue
-        new = set_value(cfg, key, value, source=f"--set {key}")  # a bad value is named first
+        new = set_value(cfg, key, value, source=f"--set {key}", progress=progress)  # a bad value is named first
         if key in grids.swept_keys(cfg.get("sweep")):
             raise ConfigError(f"--set {key}: {cfg['experiment']['name']}'s sweep varies {key}; "
                               f"change its values in [sweep] instead (or --set sweep.grid=...)")

@@ -8,6 +8,7 @@ import itertools
 import json
 import math
 import zlib
+from typing import Any
 
 import numpy as np
 
@@ -82,6 +83,9 @@ def validate_sweep(raw, source: str) -> dict:
     """
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: [sweep] must be a table")
+    for k, v in raw.items():
+        if S.too_deep(v):
+            raise S.nesting_error(f"{source}: sweep.{k}")
     raw = flatten(raw)
     for k in raw:
         if k not in SWEEP_KEYS:
@@ -90,7 +94,7 @@ def validate_sweep(raw, source: str) -> dict:
     modes = [k for k in MODE_KEYS if k in raw]
     if len(modes) > 1:
         raise ConfigError(f"{source}: [sweep] takes at most one of grid, settings, random; got {modes}")
-    out = {"mode": modes[0] if modes else None}
+    out: dict[str, Any] = {"mode": modes[0] if modes else None}
     if "grid" in raw:
         grid = raw["grid"]
         if not isinstance(grid, dict) or not grid:
@@ -118,15 +122,15 @@ def validate_sweep(raw, source: str) -> dict:
             raise ConfigError(f"{source}: sweep.settings has {len(sets)} entries; "
                               f"allowed: at most {MAX_SETTINGS}")
         out["settings"] = []
-        seen = {}
+        first: dict[str, int] = {}
         for i, s in enumerate(sets):
             ov = {d: S.coerce(S.field_of(d, f"{source}: sweep.settings[{i}]"), v,
                               f"{source}: sweep.settings[{i}].{d}") for d, v in s.items()}
             text = json.dumps(sorted(ov.items()))
-            if text in seen:
-                raise ConfigError(f"{source}: sweep.settings[{i}] repeats sweep.settings[{seen[text]}]; "
+            if text in first:
+                raise ConfigError(f"{source}: sweep.settings[{i}] repeats sweep.settings[{first[text]}]; "
                                   f"allowed: distinct settings")
-            seen[text] = i
+            first[text] = i
             out["settings"].append(ov)
     elif "random" in raw:
         rnd = raw["random"]

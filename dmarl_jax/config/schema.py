@@ -184,6 +184,12 @@ SCHEMA: dict[str, dict[str, Field]] = {
 
 SECTIONS = tuple(SCHEMA) + ("sweep",)
 
+#: Most arrays or tables one value may nest: the schema's deepest value, a
+#: [sweep] grid or settings list of per-joint lists written with unquoted
+#: dotted keys (``grid = { actions.step = [[...], ...] }``), nests four.
+#: Deeper values are refused before anything recurses into them.
+MAX_NESTING = 4
+
 # float32 limits: every float of a config becomes a float32 array (params).
 F32_MAX = float(np.finfo(np.float32).max)  # about 3.4e38
 F32_TINY = float(np.finfo(np.float32).tiny)  # smallest normal, about 1.2e-38
@@ -202,12 +208,35 @@ def suggest(name, options) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def too_deep(value, limit: int = MAX_NESTING) -> bool:
+    """Whether ``value`` nests more than ``limit`` lists or dicts, found
+    without recursion (so a value nested 10^5 deep is answered too)."""
+    containers = (list, tuple, dict)
+    stack = [(value, 1)] if isinstance(value, containers) else []
+    while stack:
+        v, depth = stack.pop()
+        if depth > limit:
+            return True
+        children = v.values() if isinstance(v, dict) else v
+        stack.extend((c, depth + 1) for c in children if isinstance(c, containers))
+    return False
+
+
+def nesting_error(where: str) -> ConfigError:
+    """The error of a value that nests too deep (:func:`too_deep`)."""
+    return ConfigError(f"{where}: arrays or tables nested more than {MAX_NESTING} deep; allowed: at most "
+                       f"{MAX_NESTING} levels of nesting")
+
+
 def coerce(field: Field, value, where: str):
     """``value`` as ``field`` wants it (type, float32 range, choices, range).
 
     Raises:
       ConfigError: one line starting with ``where``.
     """
+    if isinstance(value, (list, dict)) and too_deep(value):
+        raise nesting_error(where)
+
     def fail(expect):
         raise ConfigError(f"{where}: expected {expect}, got {short(value)}")
 

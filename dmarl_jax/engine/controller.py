@@ -9,6 +9,8 @@ are read through the config's architecture value.
 from __future__ import annotations
 
 import dataclasses
+import io
+import os
 import tomllib
 import zipfile
 from pathlib import Path
@@ -18,8 +20,9 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax import config as C
+from dmarl_jax.engine import files, plan as plan_mod, sharding
 from dmarl_jax.engine.execute import ExperimentResult, run_experiment
-from dmarl_jax.engine.plan import setting_configs
+from dmarl_jax.engine.plan import PlanError, setting_configs
 from dmarl_jax.train import greedy
 from dmarl_jax.train.greedy import Reach
 from dmarl_jax.train.spec import TrainSpec
@@ -56,13 +59,25 @@ class Controller:
 
     def save(self, path) -> Path:
         """Writes an npz: the tables, the config as TOML text and ``info``
-        (numbers and strings only, so loading needs no pickle)."""
+        (numbers and strings only, so loading needs no pickle). The file is
+        written atomically (a temporary file in the same folder, renamed
+        over the target; removed if anything fails), and an existing file
+        is replaced only if it is a controller file itself.
+
+        Raises:
+          ControllerFileError: ``path`` holds a file that is not a controller.
+          OSError: it cannot be written (the old file, if any, is left as it was).
+        """
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        if os.path.lexists(path) and not is_controller_file(path):
+            raise ControllerFileError(f"{path} exists and is not a dmarl_jax controller file; it is left as "
+                                      f"it is (remove it or choose another name)")
         info = {f"info.{k}": np.asarray(v) for k, v in self.info.items()}
-        with open(path, "wb") as f:
-            np.savez_compressed(f, format=np.asarray(FORMAT), config=np.asarray(C.dumps(self.cfg)),
-                                q_tables=np.asarray(self.q_tables, np.float32), **info)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, format=np.asarray(FORMAT), config=np.asarray(C.dumps(self.cfg)),
+                            q_tables=np.asarray(self.q_tables, np.float32), **info)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        files.atomic_write_bytes(path, buf.getvalue())
         return path
 
     @classmethod
@@ -70,7 +85,8 @@ class Controller:
         """Reads what :meth:`save` wrote; the config is validated again.
 
         Raises:
-          ControllerFileError: the file is not a controller file.
+          ControllerFileError: the file is not a controller file, or its
+            tables have the wrong shape or non-finite entries.
           OSError: it cannot be read.
         """
         what = (f"{path} is not a dmarl_jax controller file (one is written by "
@@ -78,12 +94,16 @@ class Controller:
         try:
             # Our own file object: np.load leaks the one it opens when the
             # file is not a zip.
-            with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-                if "format" not in z.files or str(z["format"]) != FORMAT:
-                    raise ControllerFileError(f"{what}: it has no {FORMAT!r} format entry")
-                text = str(z["config"])
-                q = np.asarray(z["q_tables"], np.float32)
-                info = {k[5:]: z[k].item() for k in z.files if k.startswith("info.")}
+            with open(path, "rb") as f:
+                z = np.load(f, allow_pickle=False)
+                if not isinstance(z, np.lib.npyio.NpzFile):
+                    raise ControllerFileError(f"{what}: it is a single array, not an npz")
+                with z:
+                    if "format" not in z.files or str(z["format"]) != FORMAT:
+                        raise ControllerFileError(f"{what}: it has no {FORMAT!r} format entry")
+                    text = str(z["config"])
+                    q = np.asarray(z["q_tables"], np.float32)
+                    info = {k[5:]: z[k].item() for k in z.files if k.startswith("info.")}
         except ControllerFileError:
             raise
         except (ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:
@@ -92,6 +112,10 @@ class Controller:
         want = C.train_spec(cfg).table_shape
         if q.shape != want:
             raise ControllerFileError(f"{path}: q_tables has shape {q.shape}, the config needs {want}")
+        bad = int(q.size - np.count_nonzero(np.isfinite(q)))
+        if bad:
+            raise ControllerFileError(f"{path}: q_tables has {bad} non-finite entries (NaN or inf) of {q.size}; "
+                                      f"a controller's tables must be finite")
         return cls(cfg=cfg, q_tables=q, info=info)
 
     def evaluate(self, goals, q_start=None, tie_break: str = "first", key=None,
@@ -118,6 +142,20 @@ class Controller:
         fn = greedy.rollouts(self.spec, tie_break, record, chained=True)
         out = fn(jnp.asarray(self.q_tables), self.params, goals, q0, _keys(key, goals.shape[0]))
         return Reach(*(np.asarray(x) for x in out))
+
+
+def is_controller_file(path) -> bool:
+    """True when ``path`` is an npz with this library's controller format
+    entry (:meth:`Controller.save` wrote it); reads that entry only."""
+    try:
+        with open(path, "rb") as f:
+            z = np.load(f, allow_pickle=False)
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                return False
+            with z:
+                return "format" in z.files and str(z["format"]) == FORMAT
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        return False
 
 
 def _keys(key, n):
@@ -166,9 +204,9 @@ def select_restart(success: np.ndarray, steps: np.ndarray, last: int = 10) -> in
     return int(order[0])
 
 
-def train(cfg: dict) -> tuple[Controller, ExperimentResult]:
-    """Trains the config's restarts (one batched program) and returns the
-    controller of :func:`select_restart`, with the whole experiment.
+def one_setting(cfg: dict) -> dict:
+    """The config of a controller: ``cfg`` itself without its [sweep], or
+    the one setting of a sweep that has a single one.
 
     Raises:
       ValueError: the config has a [sweep] with more than one setting.
@@ -177,7 +215,17 @@ def train(cfg: dict) -> tuple[Controller, ExperimentResult]:
     if len(configs) != 1:
         raise ValueError(f"a controller needs one setting; this config's sweep has {len(configs)} "
                          "(remove [sweep] or fix its values with --set)")
-    one = {k: v for k, v in configs[0].items() if k != "sweep"}
+    return {k: v for k, v in configs[0].items() if k != "sweep"}
+
+
+def train(cfg: dict) -> tuple[Controller, ExperimentResult]:
+    """Trains the config's restarts (one batched program) and returns the
+    controller of :func:`select_restart`, with the whole experiment.
+
+    Raises:
+      ValueError: the config has a [sweep] with more than one setting.
+    """
+    one = one_setting(cfg)
     res = run_experiment(one, trace_episodes=(), return_q=True)
     succ, steps = res.arrays["success"][0], res.arrays["steps"][0]
     r = select_restart(succ, steps)
@@ -185,6 +233,95 @@ def train(cfg: dict) -> tuple[Controller, ExperimentResult]:
             "train_final_success": float(succ[r, -10:].mean()),
             "train_seconds": res.compile_s + res.run_s}
     return Controller(cfg=one, q_tables=res.arrays["q_tables"][0, r], info=info), res
+
+
+# -- the size of a rollout over many goals ---------------------------------------------
+
+def goal_bytes(spec: TrainSpec, record: bool = False, tables: int = 1) -> dict:
+    """Bytes per goal of one vmapped (or scanned) greedy rollout, as the
+    sweep planner counts a run (:func:`dmarl_jax.engine.plan.run_bytes`).
+
+    Args:
+      spec: the static structure.
+      record: the joint paths are recorded.
+      tables: tables rolled out over the same goals in the call (the
+        restarts of :func:`evaluate_tables`).
+
+    Returns:
+      dict with ``output`` (the goal's :class:`Reach` per table, which comes
+      back to the host), ``inputs`` (its goal, key, start pose and goal
+      sampling uniforms) and ``device`` (:data:`plan.CARRY_COPIES
+      <dmarl_jax.engine.plan.CARRY_COPIES>` copies of the loop's carry,
+      which holds the returned fields with the goal and the pose, plus
+      outputs and inputs).
+    """
+    J = spec.env.n_joints
+    out = tables * greedy.reach_bytes(spec, record)
+    inputs = 3 * 4 + 8 + J * 4 + spec.env.n_goal_uniforms * 4
+    carry = out + tables * inputs
+    return {"output": out, "inputs": inputs, "device": plan_mod.CARRY_COPIES * carry + out + inputs}
+
+
+def device_budget() -> tuple[float, str]:
+    """Bytes the rollouts may use on the default device, and what they
+    are: the sweep planner's default budget."""
+    return plan_mod.default_device_budget(jax.devices()[0])
+
+
+def check_goals(spec: TrainSpec, n: int, *, flag: str = "--goals", record: bool = False, tables: int = 1,
+                episodes_per_goal: int = 1, memory_budget: float | None = None,
+                host_free: float | None = None, max_hours: float = plan_mod.DEFAULT_MAX_HOURS) -> dict:
+    """Refuses, before any work, ``n`` goals whose rollouts would not fit
+    the memory or would take too long, with the sweep planner's rules:
+    device memory within ``memory_budget``, results within half the free
+    host memory, and the worst case (every episode to the step limit) within
+    ``max_hours`` at :data:`plan.NOMINAL_RUN_STEPS_PER_S
+    <dmarl_jax.engine.plan.NOMINAL_RUN_STEPS_PER_S>`.
+
+    Args:
+      spec: the static structure.
+      n: goals.
+      flag: what gave ``n``, for the message.
+      record: the joint paths are recorded.
+      tables: the most tables one call rolls out at once (memory).
+      episodes_per_goal: greedy episodes run per goal over all calls (time).
+      memory_budget: device bytes; default :func:`device_budget`'s.
+      host_free: free host bytes; default the machine's.
+      max_hours: the time limit.
+
+    Returns:
+      the estimate: ``device_bytes``, ``host_bytes``, ``worst_steps``,
+      ``worst_hours`` and ``max_goals`` (the largest ``n`` allowed).
+
+    Raises:
+      PlanError: one line naming ``flag``, the estimate and the largest
+        value allowed.
+    """
+    per = goal_bytes(spec, record, tables)
+    budget, which = device_budget() if memory_budget is None else (float(memory_budget), "given")
+    free = sharding.host_memory_bytes() if host_free is None else float(host_free)
+    steps_per_goal = episodes_per_goal * spec.env.max_steps
+    max_steps = max_hours * 3600 * plan_mod.NOMINAL_RUN_STEPS_PER_S
+    n_mem = min(int(budget // per["device"]), int(0.5 * free // per["output"]))
+    n_time = int(max_steps // steps_per_goal)
+    most = min(n_mem, n_time)
+    device_b, host_b, worst = n * per["device"], n * per["output"], n * steps_per_goal
+    worst_h = worst / plan_mod.NOMINAL_RUN_STEPS_PER_S / 3600
+    gib = plan_mod.gib
+    what = f"{per['device']} B per goal" + (f" with {tables} tables at once" if tables > 1 else "")
+    if device_b > budget:
+        raise PlanError(f"{flag} {n}: the greedy rollouts need about {gib(device_b)} ({what}), more than the "
+                        f"budget of {gib(budget)} ({which}); allowed: at most {most}")
+    if host_b > 0.5 * free:
+        raise PlanError(f"{flag} {n}: the results take about {gib(host_b)} of host memory, more than half of "
+                        f"the {gib(free)} free; allowed: at most {most}")
+    if n > n_time:
+        raise PlanError(f"{flag} {n}: at most {worst:.3g} steps ({episodes_per_goal} episode(s) per goal to the "
+                        f"step limit {spec.env.max_steps}), about {worst_h:.3g} h at a nominal "
+                        f"{plan_mod.NOMINAL_RUN_STEPS_PER_S:.0e} steps/s; the limit is {max_hours:g} h; "
+                        f"allowed: at most {most}")
+    return {"device_bytes": int(device_b), "host_bytes": int(host_b), "worst_steps": int(worst),
+            "worst_hours": worst_h, "max_goals": most}
 
 
 def sample_goals(cfg: dict, key, n: int) -> jnp.ndarray:

@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib.util
-import pkgutil
 import time
 from pathlib import Path
 from typing import Callable
@@ -159,7 +157,7 @@ class ExperimentResult:
     cache: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
 
-def _missing(p: Plan, store, plan_id: str) -> list[tuple]:
+def missing(p: Plan, store, plan_id: str) -> list[tuple]:
     """(experiment, group, chunk) of every chunk ``store`` lacks. On several
     hosts process 0's view is broadcast, so that every process runs the same
     sequence of sharded calls."""
@@ -174,7 +172,7 @@ def _missing(p: Plan, store, plan_id: str) -> list[tuple]:
 
 
 def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable = lambda *a: None,
-            writer: bool = True):
+            writer: bool = True, stop: Callable[[], bool] = lambda: False):
     """Computes every chunk of ``p`` that ``store`` lacks, then assembles.
 
     Args:
@@ -185,6 +183,8 @@ def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable
       log: a print-like function for status lines.
       writer: this process saves chunks and assembles (process 0 of a
         multi-host run); the others only take part in the sharded calls.
+      stop: asked before each chunk; True raises KeyboardInterrupt (an
+        interrupt that a library swallowed, say in a callback, still stops).
 
     Returns:
       (list of :class:`ExperimentResult` (empty unless ``writer``), info
@@ -193,7 +193,7 @@ def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable
     store = store if store is not None else MemoryStore()
     mesh = sharding.batch_mesh(p.n_devices)
     plan_id = p.id
-    todo = _missing(p, store, plan_id)
+    todo = missing(p, store, plan_id)
     compile_s: dict = {}
     memory: dict = {}
     exes = {}
@@ -216,6 +216,8 @@ def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable
     base_keys = {}
     try:
         for e, g, c in todo:
+            if stop():
+                raise KeyboardInterrupt
             if e.name not in base_keys:
                 base_keys[e.name] = jax.random.key(e.cfg["experiment"]["seed"])
             arrays, s = run_chunk(g, c, exes[id(g)], mesh, base_keys[e.name])

@@ -1,30 +1,44 @@
-"""A sweep's results folder before and between runs: where a new sweep may
-write, the manifest that makes it resumable, the checks a resume must pass
-(same configs, same chunk plan, same numeric code), reading a finished
-folder back, and merging the folders of a sweep split into shards.
+"""A results folder before and between runs: which folders a sweep may write
+(only new, empty or its own), the manifest that makes it resumable and the
+saved configs it is rebuilt from, the checks a resume must pass (same
+configs, same chunk plan, same numeric code), reading a finished folder
+back, and merging the folders of a sweep split into shards.
 
-The files themselves are written by :mod:`dmarl_jax.engine.store`.
+The files themselves are written and checked by :mod:`dmarl_jax.engine.store`.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import difflib
+import os
+import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
-from dmarl_jax.engine import store
+from dmarl_jax.engine import files, paths, store
 from dmarl_jax.engine.execute import ExperimentResult, code_fingerprint
 from dmarl_jax.engine.plan import Plan, shard_of
 
-MANIFEST_VERSION = 1
+MANIFEST_VERSION = 2
+#: The first line of every config the library saves in a results folder:
+#: how it knows the file is its own, and the experiments' order.
+CONFIG_HEADER = "# dmarl_jax results folder: experiment {i} of {n}, {name}, as run; --resume reads this file\n"
+_HEADER = re.compile(r"# dmarl_jax results folder: experiment (\d+) of (\d+), ")
+#: The files a sweep killed before writing its manifest leaves behind.
+_LOCK = ".lock"
 
 
 class FolderError(ValueError):
     """A results folder cannot be written or resumed (one line)."""
+
+
+class DamagedManifestError(FolderError):
+    """manifest.json is there but damaged; ``--resume`` rebuilds it."""
 
 
 def default_out() -> Path:
@@ -37,23 +51,33 @@ def default_out() -> Path:
     return out
 
 
-def manifest(p: Plan) -> dict:
+def manifest(p: Plan, texts: list[str], code: str | None = None) -> dict:
     """What a resume needs to continue ``p``: its id, the code fingerprint,
-    and each experiment's config file, hash and chunk layout."""
+    and each experiment's config (file, hash and text) and chunk layout."""
     return {
         "version": MANIFEST_VERSION,
+        "kind": "sweep",
         "plan_id": p.id,
-        "code": code_fingerprint(),
-        "experiments": [{"name": e.name, "hash": e.hash, "config": f"{e.name}.toml",
+        "code": code or code_fingerprint(),
+        "experiments": [{"name": e.name, "hash": e.hash, "config": f"{e.name}.toml", "text": text,
                          "settings": len(e.configs), "restarts": e.cfg["experiment"]["restarts"],
                          "groups": [{"group": g.index, "settings": len(g.settings), "runs": g.runs,
                                      "chunk_runs": g.chunk_runs, "chunks": g.n_chunks}
                                     for g in e.groups]}
-                        for e in p.experiments],
+                        for e, text in zip(p.experiments, texts)],
         "chunks": p.n_chunks,
         "estimate": p.estimate,
         "shard": shard_text(p.experiments[0].shard) if p.experiments else None,
     }
+
+
+def merge_manifest(folders, merged: list[ExperimentResult]) -> dict:
+    """The manifest of a merged folder: its shards' folders, so that
+    ``--resume`` merges them again."""
+    return {"version": MANIFEST_VERSION, "kind": "merge",
+            "merged_from": [os.path.abspath(f) for f in folders],
+            "experiments": [{"name": r.cfg["experiment"]["name"], "config": f"{r.cfg['experiment']['name']}.toml",
+                             "text": C.dumps(r.cfg)} for r in merged]}
 
 
 def shard_text(shard: tuple | None) -> str | None:
@@ -75,24 +99,139 @@ def parse_shard(text: str | None) -> tuple | None:
     return int(k), int(n)
 
 
-def read_manifest(out: Path) -> dict:
-    """The manifest of a folder to resume.
+# -- what the library owns ------------------------------------------------------
+
+def config_file_text(i: int, n: int, name: str, text: str) -> str:
+    """A config as saved in a results folder: :data:`CONFIG_HEADER`, then
+    the TOML (experiment ``i`` of ``n``, counted from 1)."""
+    return CONFIG_HEADER.format(i=i, n=n, name=name) + text
+
+
+def own_config(path: Path) -> tuple[int, int, str] | None:
+    """(i, n, TOML text) of a config the library saved, None for any other
+    file (or one it cannot read)."""
+    try:
+        with open(path, "rb") as f:
+            first = f.readline(300).decode()
+            rest = f.read().decode()
+    except (OSError, UnicodeDecodeError):
+        return None
+    m = _HEADER.match(first)
+    return (int(m.group(1)), int(m.group(2)), rest) if m else None
+
+
+def _own_before_manifest(path: Path) -> bool:
+    """A file a sweep killed before its manifest leaves: its empty lock, a
+    temporary file, a config it saved."""
+    if files.is_temporary(path.name):
+        return True
+    if path.name == _LOCK:
+        return path.is_file() and path.stat().st_size == 0
+    return path.suffix == ".toml" and path.is_file() and own_config(path) is not None
+
+
+def check_new(out: Path) -> None:
+    """Refuses an ``--out`` that is not new, empty, or a folder of a sweep
+    killed before its manifest (only files the library wrote), so that no
+    file of the user's is ever overwritten.
 
     Raises:
-      FolderError: none there, or one of another version.
+      FolderError: naming what to do instead.
     """
-    m = store.read_json(out / "manifest.json")
+    try:
+        paths.check_folder(out, "--out")
+    except paths.PathError as err:
+        raise FolderError(str(err)) from None
+    if not out.exists():
+        return
+    entries = sorted(out.iterdir())
+    if any(f.name == "manifest.json" for f in entries):
+        raise FolderError(f"--out {out} holds a sweep: continue it with --resume {out}, or choose a new "
+                          f"or empty folder")
+    foreign = [f.name for f in entries if not _own_before_manifest(f)]
+    if foreign:
+        raise FolderError(f"--out {out} holds files that dmarl_jax did not write ({foreign[0]!r}"
+                          f"{f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''}); it writes only into "
+                          f"a new or empty folder: choose another --out")
+
+
+def write_configs(out: Path, names: list[str], texts: list[str]) -> None:
+    """Saves each experiment's config in ``out``, under its header."""
+    for i, (name, text) in enumerate(zip(names, texts)):
+        files.atomic_write_text(out / f"{name}.toml", config_file_text(i + 1, len(names), name, text))
+
+
+# -- resuming -----------------------------------------------------------------------
+
+def read_manifest(out: Path) -> dict:
+    """The manifest of a folder to resume, checked.
+
+    Raises:
+      DamagedManifestError: it is there but damaged (``--resume`` rebuilds
+        it from the saved configs).
+      FolderError: there is none.
+    """
+    try:
+        m = store.read_json(out / "manifest.json", ("version", "kind", "experiments"), MANIFEST_VERSION)
+    except store.CorruptResultsError as err:
+        raise DamagedManifestError(str(err)) from None
     if m is None:
-        raise FolderError(f"--resume {out}: no readable manifest.json there (not a sweep folder, or one "
-                          f"killed before it planned anything: start it again with --out {out})")
-    if m.get("version") != MANIFEST_VERSION or "experiments" not in m:
-        raise FolderError(f"--resume {out}: manifest version {m.get('version')!r}; allowed: {MANIFEST_VERSION}")
+        if out.is_dir() and all(_own_before_manifest(f) for f in out.iterdir()):
+            raise FolderError(f"--resume {out}: the sweep there was stopped before it planned anything; start "
+                              f"it again with --out {out}")
+        raise FolderError(f"--resume {out}: no manifest.json there, so it is not a dmarl_jax results folder "
+                          f"(a sweep writes one with --out DIR)")
+    need = ("plan_id", "code", "shard") if m["kind"] == "sweep" else ("merged_from",)
+    exps = m["experiments"]
+    if (m["kind"] not in ("sweep", "merge") or any(k not in m for k in need) or not isinstance(exps, list)
+            or not all(isinstance(e, dict) and {"name", "config", "text"} <= set(e)
+                       and (m["kind"] == "merge" or {"hash", "groups"} <= set(e)) for e in exps)):
+        raise DamagedManifestError(f"{out / 'manifest.json'} lacks entries the library writes")
     return m
 
 
-def config_paths(out: Path, m: dict) -> list[str]:
-    """The configs a resumed sweep runs: those saved in its folder."""
-    return [str(out / e["config"]) for e in m["experiments"]]
+def resume_config_paths(out: Path, m: dict, log=lambda *a: None) -> list[str]:
+    """The configs a resumed sweep runs, those saved in its folder; one that
+    is missing, damaged or edited is restored from the manifest's copy."""
+    paths = []
+    n = len(m["experiments"])
+    for i, e in enumerate(m["experiments"]):
+        path = out / e["config"]
+        want = config_file_text(i + 1, n, e["name"], e["text"])
+        try:
+            ok = path.read_text() == want
+        except (OSError, UnicodeDecodeError):
+            ok = False
+        if not ok:
+            log(f"{path} is missing or not the config the sweep saved; restoring it from manifest.json")
+            files.atomic_write_text(path, want)
+        paths.append(str(path))
+    return paths
+
+
+def rebuild_sources(out: Path) -> tuple[list[str], dict]:
+    """For a damaged manifest: the configs saved in the folder, in their
+    experiments' order, and what meta.json recorded of the plan (its
+    ``plan_id``, ``code``, ``shard`` and ``chunk_runs``, where readable).
+
+    Raises:
+      FolderError: the saved configs do not make a whole sweep.
+    """
+    found: dict[int, dict[int, str]] = {}
+    for f in sorted(out.glob("*.toml")):
+        own = own_config(f)
+        if own is not None:
+            found.setdefault(own[1], {})[own[0]] = str(f)
+    n = max(found, key=lambda k: len(found[k]), default=0)
+    if not n or sorted(found[n]) != list(range(1, n + 1)):
+        raise FolderError(f"--resume {out}: manifest.json is damaged and the configs saved beside it do not make "
+                          f"a whole sweep, so it cannot be rebuilt; start again with a new --out")
+    try:
+        meta = store.read_json(out / "meta.json") or {}
+    except store.CorruptResultsError:
+        meta = {}
+    plan = {k: meta[k] for k in ("plan_id", "code", "shard", "chunk_runs") if k in meta}
+    return [found[n][i] for i in range(1, n + 1)], plan
 
 
 def stored_shard(m: dict, asked: tuple | None, out: Path) -> tuple | None:
@@ -111,25 +250,6 @@ def stored_chunk_runs(m: dict) -> dict:
     return {f"{e['name']}-{g['group']}": g["chunk_runs"] for e in m["experiments"] for g in e["groups"]}
 
 
-def check_new(out: Path, names: list[str]) -> None:
-    """Refuses an ``--out`` that holds anything but what a sweep killed
-    before its manifest leaves behind (its lock, temporaries and configs).
-
-    Raises:
-      FolderError: naming what to do instead.
-    """
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise FolderError(f"--out {out} exists and is not a folder")
-    own = {".lock"} | {f"{n}.toml" for n in names}
-    others = [f.name for f in out.iterdir() if f.name not in own and not f.name.endswith(".tmp")]
-    if others:
-        hint = (f"it holds a sweep: continue it with --resume {out}" if "manifest.json" in others
-                else "choose a new or empty folder")
-        raise FolderError(f"--out {out} exists and is not empty ({hint})")
-
-
 def check_resume(out: Path, p: Plan, m: dict, texts: list[str], force: bool = False) -> None:
     """Refuses to resume ``m`` with plan ``p`` when the experiments, a
     config (``texts``: each config as TOML, in order), the chunk plan or,
@@ -144,9 +264,8 @@ def check_resume(out: Path, p: Plan, m: dict, texts: list[str], force: bool = Fa
         raise FolderError(f"--resume {out}: the sweep ran experiments {want}; the configs given are {names}")
     for e, rec, text in zip(p.experiments, m["experiments"], texts):
         if e.hash != rec["hash"]:
-            saved = (out / rec["config"]).read_text() if (out / rec["config"]).is_file() else ""
             raise FolderError(f"--resume {out}: experiment {e.name}'s config differs from the one the "
-                              f"sweep started with (first difference: {first_difference(saved, text)}); "
+                              f"sweep started with (first difference: {first_difference(rec['text'], text)}); "
                               f"resume with the same config and --set, or start a new --out")
     if p.id != m["plan_id"]:
         raise FolderError(f"--resume {out}: the chunk plan differs from the stored one; start a new --out")
@@ -164,11 +283,13 @@ def first_difference(a: str, b: str) -> str:
     return "(the recorded settings differ)"
 
 
+# -- reading finished folders ---------------------------------------------------
+
 def load_experiments(folder) -> list[ExperimentResult]:
     """The experiments of a complete results folder (``python -m
     dmarl_jax.sweep --out DIR``): each experiment's config from
     ``<name>.toml``, its arrays from results.npz (a shard's settings only,
-    for a folder of one shard: its ``meta["shard"]``).
+    for a folder of one shard: its ``meta["shard"]``), every file checked.
 
     Raises:
       store.ResultsError: the sweep has not finished, or a file is damaged.
@@ -179,14 +300,37 @@ def load_experiments(folder) -> list[ExperimentResult]:
 
 def _experiments(folder: Path, loaded: dict) -> list[ExperimentResult]:
     """:func:`load_experiments` of a folder already read by store.load."""
-    shard = parse_shard(loaded["meta"].get("shard"))
+    meta = loaded["meta"]
+    try:
+        shard = parse_shard(meta.get("shard"))
+    except FolderError:
+        raise store.CorruptResultsError(f"{folder / 'meta.json'} records the shard {meta.get('shard')!r}; repair "
+                                        f"the folder with {store.resume_hint(folder)}") from None
     out = []
-    for exp in loaded["meta"]["experiments"]:
+    for exp in meta["experiments"]:
         name = exp["name"]
-        cfg = C.load(folder / f"{name}.toml")
+        path = folder / f"{name}.toml"
+        try:
+            data = path.read_bytes()
+        except OSError:
+            data = b""
+        own = own_config(path)
+        if own is None or files.sha256_hex(data) != exp.get("config_sha256"):
+            raise store.CorruptResultsError(f"{path} is missing or not the config the sweep saved; repair the "
+                                            f"folder with {store.resume_hint(folder)}")
+        try:
+            cfg = C.validate(tomllib.loads(own[2]), str(path))
+        except tomllib.TOMLDecodeError as err:
+            raise store.CorruptResultsError(f"{path} is not valid TOML ({err}); repair the folder with "
+                                            f"{store.resume_hint(folder)}") from None
         prefix = f"{name}."
         arrays = {k[len(prefix):]: v for k, v in loaded["arrays"].items() if k.startswith(prefix)}
-        out.append(ExperimentResult(cfg=cfg, overrides=shard_of(grids.expand(cfg), shard), arrays=arrays,
+        overrides = shard_of(grids.expand(cfg), shard)
+        if len(overrides) != len(exp.get("settings", ())):
+            raise store.CorruptResultsError(f"{folder / 'meta.json'} records {len(exp.get('settings', ()))} "
+                                            f"settings of {name}; its config has {len(overrides)}; repair the "
+                                            f"folder with {store.resume_hint(folder)}")
+        out.append(ExperimentResult(cfg=cfg, overrides=overrides, arrays=arrays,
                                     compile_s=float(exp.get("compile_s", 0.0)),
                                     run_s=float(exp.get("run_s", 0.0)),
                                     run_steps=int(exp.get("run_steps", 0))))
@@ -203,18 +347,19 @@ def merge(folders) -> tuple[list[ExperimentResult], list[str]]:
       (experiments, the shards as ``K/N``).
     Raises:
       FolderError: a folder is not a shard, shards are missing or repeated,
-        or the configs differ.
+        or their experiments or configs differ.
     """
     parts = []
     for f in map(Path, folders):
         try:
             loaded = store.load(f)
-        except store.ResultsError as err:
+            exps = _experiments(f, loaded)
+        except (store.ResultsError, C.ConfigError) as err:
             raise FolderError(f"--merge: {err}") from None
         shard = parse_shard(loaded["meta"].get("shard"))
         if shard is None:
             raise FolderError(f"--merge: {f} holds a whole sweep, not a shard (--shard K/N)")
-        parts.append((shard, f, _experiments(f, loaded)))
+        parts.append((shard, f, exps))
     n = {s[1] for s, _, _ in parts}
     ks = sorted(s[0] for s, _, _ in parts)
     if len(n) != 1 or ks != list(range(next(iter(n)))):
@@ -222,17 +367,28 @@ def merge(folders) -> tuple[list[ExperimentResult], list[str]]:
                           f"0/N to N-1/N once, for one N")
     N = next(iter(n))
     parts.sort(key=lambda t: t[0][0])
+    names0 = [r.cfg["experiment"]["name"] for r in parts[0][2]]
+    for _, f, exps in parts[1:]:
+        names = [r.cfg["experiment"]["name"] for r in exps]
+        if names != names0:
+            only = [x for x in names0 if x not in names] or [x for x in names if x not in names0]
+            raise FolderError(f"--merge: {parts[0][1]} holds experiments {names0}, {f} holds {names} (differing: "
+                              f"{only or 'the order'}); shards of one sweep hold the same experiments")
     merged = []
     for e, first in enumerate(parts[0][2]):
         name = first.cfg["experiment"]["name"]
         text = C.dumps(first.cfg)
         results = []
         for shard, f, exps in parts:
-            if e >= len(exps) or C.dumps(exps[e].cfg) != text:
+            if C.dumps(exps[e].cfg) != text:
                 raise FolderError(f"--merge: {f}'s experiment {name} has another config than "
-                                  f"{parts[0][1]}'s; shards of one sweep share their configs")
+                                  f"{parts[0][1]}'s (first difference: "
+                                  f"{first_difference(text, C.dumps(exps[e].cfg))}); shards of one sweep share "
+                                  f"their configs")
             results.append(exps[e])
         full = grids.expand(first.cfg)
+        # As an unsharded sweep assembles them: an array whose trailing shape
+        # differs between settings (groups of other bins) is not stacked.
         keys = [k for k in first.arrays if all(k in r.arrays and r.arrays[k].shape[1:] == first.arrays[k].shape[1:]
                                                for r in results)]
         arrays = {}

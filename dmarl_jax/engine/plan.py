@@ -19,13 +19,14 @@ import dataclasses
 import hashlib
 import json
 import math
+from typing import Callable
 
 import numpy as np
 import jax
 import jax.numpy as jnp
 
 from dmarl_jax import config as C
-from dmarl_jax.config import grids
+from dmarl_jax.config import checks, grids
 from dmarl_jax.engine import sharding
 from dmarl_jax.train.run import make_init
 from dmarl_jax.train.spec import Params, TrainSpec
@@ -69,6 +70,23 @@ def _key_data(base, sid, rid) -> jax.Array:
     return _key_data_jit(base, jnp.asarray(sid, jnp.uint32), jnp.asarray(rid, jnp.uint32))
 
 
+def _stack_params(param_iter, n: int, report: Callable = lambda text: None) -> Params:
+    """``n`` settings' Params (host leaves) stacked: leaves [n, ...], filled
+    one setting at a time (``report`` hears how many are done)."""
+    out: list = []
+    treedef = None
+    for j, p in enumerate(param_iter):
+        if j % 4096 == 0:
+            report(f"{j:,} of {n:,} settings of a group built")
+        leaves = jax.tree.leaves(p)
+        if treedef is None:
+            treedef = jax.tree.structure(p)
+            out = [np.empty((n,) + np.shape(x), np.asarray(x).dtype) for x in leaves]
+        for a, x in zip(out, leaves):
+            a[j] = x
+    return jax.tree.unflatten(treedef, out)
+
+
 def stack_params(param_list, restarts: int) -> Params:
     """Stacks S settings' Params and repeats each R times: leaves [S * R, ...]."""
     stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *param_list)
@@ -87,14 +105,18 @@ def shard_of(overrides: list, shard: tuple | None) -> list:
     return [ov for i, ov in enumerate(overrides) if i % n == k]
 
 
-def setting_configs(cfg: dict, shard: tuple | None = None) -> tuple[list[dict], list[dict]]:
+def setting_configs(cfg: dict, shard: tuple | None = None,
+                    report: Callable[[str], None] = lambda text: None) -> tuple[list[dict], list[dict]]:
     """(overrides, configs) of every setting of a config's sweep (of one
-    shard of it, see :func:`shard_of`)."""
+    shard of it, see :func:`shard_of`); ``report`` hears how many are done."""
     overrides = shard_of(grids.expand(cfg), shard)
-    # All of a setting's values at once: a setting may change the robot and
-    # its per-joint lists together.
-    configs = [C.with_overrides(cfg, ov, source=f"sweep setting {i}") if ov else cfg
-               for i, ov in enumerate(overrides)]
+    configs = []
+    for i, ov in enumerate(overrides):
+        if i % 4096 == 0:
+            report(f"{i:,} of {len(overrides):,} settings read")
+        # All of a setting's values at once: a setting may change the robot and its per-joint lists
+        # together. Checked already: validating a config with a sweep checks every setting.
+        configs.append(C.with_overrides(cfg, ov, source=f"sweep setting {i}", checked=True) if ov else cfg)
     return overrides, configs
 
 
@@ -272,8 +294,8 @@ def _auto_chunk_runs(runs: int, per_run: int, device_budget: float, n_dev: int, 
     fit = int(device_budget // max(per_run, 1))
     if fit < 1 and not force:
         raise PlanError(
-            f"one run needs about {_gib(per_run)} of device memory, more than the budget of "
-            f"{_gib(device_budget)} per device (sweep.memory_gb / --memory-gb; --force runs anyway)")
+            f"one run needs about {gib(per_run)} of device memory, more than the budget of "
+            f"{gib(device_budget)} per device (sweep.memory_gb / --memory-gb; --force runs anyway)")
     per_dev = max(1, min(cap, fit))
     need_per_dev = -(-runs // n_dev)
     per_dev = min(per_dev, need_per_dev)
@@ -284,14 +306,27 @@ def _auto_chunk_runs(runs: int, per_run: int, device_budget: float, n_dev: int, 
     return max(2, per_dev * n_dev)
 
 
-def _gib(b) -> str:
+def default_device_budget(device, n_devices: int = 1) -> tuple[float, str]:
+    """Bytes a chunk may use per device when no budget is given, and what
+    they are: 60% of an accelerator's memory; on a CPU a quarter of the free
+    host memory, shared among the ``n_devices`` virtual devices."""
+    acc = sharding.device_memory_bytes(device)
+    if acc:
+        return 0.6 * acc, "60% of the accelerator's memory"
+    share = "" if n_devices == 1 else f", shared by {n_devices} devices"
+    return 0.25 * sharding.host_memory_bytes() / n_devices, f"a quarter of the free host memory{share}"
+
+
+def gib(b) -> str:
+    """A byte count for a message: MiB below 128 MiB, else GiB."""
     return f"{b / 2**30:.3g} GiB" if b >= 2**27 else f"{b / 2**20:.3g} MiB"
 
 
 def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | None = None,
          memory_gb: float | None = None, max_hours: float | None = None, force: bool = False,
          return_q: bool = False, trace_episodes: tuple | None = None,
-         chunk_runs_of: dict | None = None, shard: tuple | None = None) -> Plan:
+         chunk_runs_of: dict | None = None, shard: tuple | None = None,
+         progress: Callable[[str], None] | None = None) -> Plan:
     """Plans the chunks of one or more configs.
 
     Args:
@@ -316,6 +351,8 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
         a stored plan (resume).
       shard: ``(k, n)``: plan only shard k of n of every config's settings
         (:func:`shard_of`).
+      progress: called with a line of text while a large sweep is planned
+        (after a few seconds, then every few); default silent.
 
     Raises:
       PlanError: refused, with the estimate.
@@ -331,7 +368,8 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
     max_chunk_device = 0
     for cfg in cfgs:
         sweep = cfg.get("sweep") or {}
-        overrides, configs = setting_configs(cfg, shard)
+        report = checks.Reporter(progress, f"{cfg['experiment']['name']}: planning")
+        overrides, configs = setting_configs(cfg, shard, report)
         if not overrides:
             raise PlanError(f"{cfg['experiment']['name']}: shard {shard[0]}/{shard[1]} holds none of its "
                             f"{grids.count(cfg)} settings; allowed: at most {grids.count(cfg)} shards")
@@ -339,20 +377,21 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
         tr = traces(cfg) if trace_episodes is None else tuple(t for t in trace_episodes if t < K)
         R = cfg["experiment"]["restarts"]
         by_key: dict[tuple, list[int]] = {}
-        for i, c in enumerate(configs):
-            by_key.setdefault(C.static_key(c), []).append(i)
+        # A setting's static key depends only on the static keys it sets.
+        static_swept = [k for k in grids.swept_keys(sweep) if C.field_of(k).static]
+        key_of: dict = {}
+        for i, (ov, c) in enumerate(zip(overrides, configs)):
+            which = repr([ov.get(k) for k in static_swept])
+            if which not in key_of:
+                key_of[which] = C.static_key(c)
+            by_key.setdefault(key_of[which], []).append(i)
         mem = memory_gb if memory_gb is not None else sweep.get("memory_gb")
-        if mem is not None:
-            device_budget = mem * 2**30
-        else:
-            acc = sharding.device_memory_bytes(devices[0])
-            device_budget = 0.6 * acc if acc else 0.25 * host_free / n_dev
+        device_budget = mem * 2**30 if mem is not None else default_device_budget(devices[0], n_dev)[0]
         want = chunk_runs if chunk_runs is not None else sweep.get("chunk_runs", 0)
         groups = []
         for gi, idx in enumerate(by_key.values()):
             spec = C.train_spec(configs[idx[0]], trace_episodes=tr, return_q=return_q)
-            plist = [jax.tree.map(np.asarray, C.params(configs[i])) for i in idx]
-            params = jax.tree.map(lambda *xs: np.stack(xs), *plist)
+            params = _stack_params((C.params(configs[i], host=True) for i in idx), len(idx), report)
             cost = run_bytes(spec, params)
             runs = len(idx) * R
             stored = (chunk_runs_of or {}).get(f"{cfg['experiment']['name']}-{gi}")
@@ -367,10 +406,10 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
             chunk_device = per_dev * cost["device"]
             if chunk_device > device_budget and not force:
                 raise PlanError(
-                    f"{cfg['experiment']['name']}: a chunk of {cr} runs needs about {_gib(chunk_device)} "
-                    f"per device ({_gib(cost['device'])} per run: Q tables {_gib(cost['q_tables'])}, "
-                    f"logs {_gib(cost['logs'])}, traces {_gib(cost['traces'])}), more than the budget "
-                    f"of {_gib(device_budget)} (sweep.chunk_runs / sweep.memory_gb; --force runs anyway)")
+                    f"{cfg['experiment']['name']}: a chunk of {cr} runs needs about {gib(chunk_device)} "
+                    f"per device ({gib(cost['device'])} per run: Q tables {gib(cost['q_tables'])}, "
+                    f"logs {gib(cost['logs'])}, traces {gib(cost['traces'])}), more than the budget "
+                    f"of {gib(device_budget)} (sweep.chunk_runs / sweep.memory_gb; --force runs anyway)")
             max_chunk_device = max(max_chunk_device, chunk_device)
             groups.append(Group(
                 experiment=cfg["experiment"]["name"], index=gi, spec=spec, settings=idx, restarts=R,
@@ -396,8 +435,8 @@ def plan(cfgs: list[dict], *, n_devices: int | None = None, chunk_runs: int | No
     # compressing it needs about one more copy.
     if 2 * host_bytes > 0.5 * host_free and not force:
         raise PlanError(
-            f"the results of {runs_total} runs take about {_gib(host_bytes)} of host memory (twice that "
-            f"while results.npz is written), more than half of the {_gib(host_free)} free "
+            f"the results of {runs_total} runs take about {gib(host_bytes)} of host memory (twice that "
+            f"while results.npz is written), more than half of the {gib(host_free)} free "
             f"(fewer settings or restarts, sweep.trace = false; --force runs anyway)")
     estimate = {"runs": runs_total, "worst_run_steps": int(worst_steps), "worst_hours": worst_h,
                 "host_result_bytes": int(host_bytes), "chunk_device_bytes": int(max_chunk_device),

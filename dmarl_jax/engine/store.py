@@ -1,120 +1,45 @@
-"""The results folder: atomic writes of configs, summary.csv, results.npz,
-plots and meta.json, the chunk store that makes a sweep resumable, and a
-loader for notebooks and plot scripts.
+"""The results folder's files: the chunk store that makes a sweep resumable,
+and a loader that checks every file it reads against what was recorded when
+it was written.
 
 Layout of a folder::
 
-    <experiment>.toml   the config as run (written first)
-    manifest.json       the planned chunks and a hash of each config
+    <experiment>.toml   the config as run, under a header line naming it
+    manifest.json       the plan: each config (hash and text) and its chunks
     chunks/<experiment>-<group>-<chunk>.npz   one file per finished chunk
+    chunks/SHA256SUMS   each chunk's sha256, appended as it is written
+                        (``sha256sum -c SHA256SUMS`` reads it too)
     summary.csv, results.npz, plots/*.png     written once every chunk is in
     meta.json           "complete": false until every other file is final;
-                        rewritten with "complete": true last
+                        rewritten last with "complete": true and the sha256,
+                        rows and columns, arrays, shapes and dtypes of
+                        summary.csv and results.npz
 
-Every file is written atomically (a temporary file in the same folder,
-fsync, rename), so a reader sees an old file or a whole new one, and a
-killed sweep leaves only whole chunk files behind.
+Every file is written atomically (:mod:`dmarl_jax.engine.files`), so a
+reader sees an old file or a whole new one, and a killed sweep leaves only
+whole files behind.
 """
 
 from __future__ import annotations
 
 import csv
-import errno
-import fcntl
 import io
 import json
 import os
 import platform
 import subprocess
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 import dmarl_jax
+from dmarl_jax.engine import files
 
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Writes ``data`` to ``path`` so that a reader sees the old file or the
-    complete new one, never a part: a temporary file in the same folder,
-    flushed to disk, then renamed over the target. The folder is created if
-    its parent exists.
-
-    Raises:
-      OSError: the write failed (no space, no permission, the folder gone);
-        the old file, if any, is left as it was.
-    """
-    path = Path(path)
-    # The folder itself, not its parents: a results folder removed while a
-    # sweep runs is an error, not something to create again.
-    path.parent.mkdir(exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        # mkstemp makes the file private (0600); a results file gets the
-        # permissions of any new file (0666 less the umask).
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    # The rename itself reaches the disk only with the folder's entry.
-    try:
-        dfd = os.open(path.parent, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(dfd)
-    except OSError:  # some file systems cannot fsync a folder
-        pass
-    finally:
-        os.close(dfd)
-
-
-def _read_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _read_umask()
-
-
-def _umask() -> int:
-    return _UMASK
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
-
-
-def atomic_save_npz(path: Path, arrays: dict, compress: bool = False) -> None:
-    """An .npz written atomically. Uncompressed by default: zlib takes
-    longer than a big sweep's statistics and plots together (15 s for the
-    60 MB of a 1,000-setting grid), for a file that is read far more often
-    than it is moved."""
-    buf = io.BytesIO()
-    (np.savez_compressed if compress else np.savez)(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def csv_text(rows: list[dict]) -> str:
-    """CSV of dict rows; the columns are the union of keys in first-seen order."""
-    cols: list[str] = []
-    for r in rows:
-        cols.extend(k for k in r if k not in cols)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow(r)
-    return buf.getvalue()
+#: Version of meta.json's layout (its "version" key).
+META_VERSION = 2
+SUMS = "SHA256SUMS"
 
 
 def git_revision() -> str | None:
@@ -154,49 +79,96 @@ class IncompleteResultsError(ResultsError):
 
 
 class CorruptResultsError(ResultsError):
-    """A file of a results folder is there but cannot be read (truncated or
-    damaged, by a copy or a disk error: the sweep writes every file
-    atomically)."""
+    """A file of a results folder is there but is not what the library wrote
+    (truncated, edited, replaced, by a copy or a disk error: the sweep writes
+    every file atomically and records its checksum)."""
 
 
-def _resume_hint(folder) -> str:
+def resume_hint(folder) -> str:
     return f"python -m dmarl_jax.sweep --resume {folder}"
 
 
-def read_meta(folder) -> dict | None:
-    """A folder's meta.json, or None when it is missing.
+def read_json(path, required: tuple = (), version: int | None = None, hint: str = "") -> dict | None:
+    """A JSON object the library wrote, checked: None when the file is
+    missing.
 
+    Args:
+      path: the file.
+      required: keys it must have.
+      version: the value its ``"version"`` key must have (None: any).
+      hint: what to do, appended to the error.
     Raises:
-      CorruptResultsError: it is there but not readable JSON.
+      OSError: it cannot be read (no permission, a name too long, a folder).
+      CorruptResultsError: it is there but not readable JSON, not an
+        object, its content does not match its ``"sha256"`` (see
+        :func:`json_text`), lacks a key or has another version.
     """
-    path = Path(folder) / "meta.json"
+    path = Path(path)
     try:
-        return json.loads(path.read_text())
+        value = json.loads(path.read_bytes())
     except FileNotFoundError:
         return None
-    except (OSError, ValueError) as err:
-        raise CorruptResultsError(
-            f"{path} is unreadable ({type(err).__name__}): the folder is not known to be complete; "
-            f"repair it with {_resume_hint(folder)}") from None
+    except ValueError as err:
+        raise CorruptResultsError(f"{path} is unreadable ({type(err).__name__}: truncated or damaged){hint}") from None
+    if not isinstance(value, dict):
+        raise CorruptResultsError(f"{path} holds a JSON {type(value).__name__}, not the object the library "
+                                  f"writes{hint}")
+    sealed = value.pop("sha256", None)
+    if sealed != files.seal(value):
+        raise CorruptResultsError(f"{path} is not the file the library wrote (its sha256 does not match its "
+                                  f"content: edited or damaged){hint}")
+    missing = [k for k in required if k not in value]
+    if missing:
+        raise CorruptResultsError(f"{path} lacks the key {missing[0]!r}{hint}")
+    if version is not None and value.get("version") != version:
+        raise CorruptResultsError(f"{path} has version {value.get('version')!r}; this dmarl_jax reads "
+                                  f"version {version}{hint}")
+    return value
+
+
+def read_meta(folder) -> dict | None:
+    """A folder's meta.json, checked, or None when it is missing.
+
+    Raises:
+      CorruptResultsError: it is there but damaged.
+    """
+    return read_json(Path(folder) / "meta.json", ("version", "complete"), META_VERSION,
+                     f"; repair the folder with {resume_hint(folder)}")
 
 
 def is_complete(folder) -> bool:
     """True when ``folder``'s meta.json says every file in it is final."""
     try:
         meta = read_meta(folder)
-    except CorruptResultsError:
+    except (CorruptResultsError, OSError):
         return False
     return meta is not None and meta.get("complete") is True
 
 
+def final_record(summary_text: str, arrays: dict) -> tuple[dict, bytes]:
+    """(meta.json's ``files`` record, the bytes of results.npz) of the final
+    files: the sha256 of each, summary.csv's row count and columns, and each
+    array's shape and dtype."""
+    data = files.npz_bytes(arrays)
+    header, *body = list(csv.reader(io.StringIO(summary_text))) or [[]]
+    record = {
+        "summary.csv": {"sha256": files.sha256_hex(summary_text.encode()), "rows": len(body), "columns": header},
+        "results.npz": {"sha256": files.sha256_hex(data),
+                        "arrays": {k: {"shape": list(np.shape(v)), "dtype": str(np.asarray(v).dtype)}
+                                   for k, v in arrays.items()}},
+    }
+    return record, data
+
+
 def load(folder, allow_incomplete: bool = False) -> dict:
-    """Reads a results folder.
+    """Reads a results folder, checking every file against what meta.json
+    recorded when it was written.
 
     Args:
       folder: the folder a sweep wrote.
-      allow_incomplete: read what is there even when the sweep has not
-        finished (``meta["complete"]`` is then False, and summary.csv and
-        results.npz may be missing: they are written only at the end).
+      allow_incomplete: read the meta.json of a sweep that has not finished
+        (``meta["complete"]`` is then False, ``summary`` and ``arrays``
+        empty: they are written only at the end).
 
     Returns:
       dict with ``summary`` (list of row dicts from summary.csv, numbers
@@ -205,8 +177,8 @@ def load(folder, allow_incomplete: bool = False) -> dict:
     Raises:
       IncompleteResultsError: the sweep has not finished (meta.json missing
         or not ``"complete": true``), unless ``allow_incomplete``.
-      CorruptResultsError: meta.json, results.npz or summary.csv is there
-        but unreadable; ``--resume`` rewrites them.
+      CorruptResultsError: meta.json, results.npz or summary.csv is damaged
+        or is not the file the sweep wrote; ``--resume`` rewrites them.
     """
     folder = Path(folder)
     try:
@@ -215,35 +187,84 @@ def load(folder, allow_incomplete: bool = False) -> dict:
         if not allow_incomplete:
             raise
         meta = None
-    meta = meta if meta is not None else {"complete": False}
-    if meta.get("complete") is not True:
+    if meta is None or meta.get("complete") is not True:
         if not allow_incomplete:
             raise IncompleteResultsError(
                 f"{folder} is not a complete results folder (the sweep is running or was interrupted); "
-                f"finish it with: {_resume_hint(folder)}")
-        meta["complete"] = False
-        out = {"summary": [], "arrays": {}, "meta": meta}
-        if (folder / "summary.csv").is_file() and (folder / "results.npz").is_file():
-            out.update(_read_final(folder))
-        return out
-    return {**_read_final(folder), "meta": meta}
+                f"finish it with: {resume_hint(folder)}")
+        return {"summary": [], "arrays": {}, "meta": {**(meta or {}), "complete": False}}
+    return {**read_final(folder, meta), "meta": meta}
 
 
-def _read_final(folder: Path) -> dict:
-    path = folder / "results.npz"
-    try:
-        with open(path, "rb") as f, np.load(f) as z:
-            arrays = {k: z[k] for k in z.files}
-        path = folder / "summary.csv"
-        rows = []
-        with open(path, newline="") as f:
-            for r in csv.DictReader(f):
-                rows.append({k: _parse(v) for k, v in r.items()})
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise CorruptResultsError(
-            f"{path} is unreadable ({type(err).__name__}: truncated or damaged); rewrite it with "
-            f"{_resume_hint(folder)}, which recomputes any unreadable chunk") from None
+def _damaged(path: Path, what: str, folder: Path) -> CorruptResultsError:
+    return CorruptResultsError(f"{path} {what}; rewrite it with {resume_hint(folder)}, which also recomputes "
+                               f"any chunk that does not verify")
+
+
+def read_final(folder: Path, meta: dict) -> dict:
+    """summary.csv and results.npz of a complete folder, each checked
+    against meta.json's ``files`` record and its experiments' settings and
+    restarts."""
+    record, experiments = meta.get("files"), meta.get("experiments")
+    if not isinstance(record, dict) or not isinstance(experiments, list):
+        raise CorruptResultsError(f"{folder / 'meta.json'} says complete but records no files or experiments; "
+                                  f"repair the folder with {resume_hint(folder)}")
+    arrays = _read_npz_checked(folder, record.get("results.npz") or {}, experiments)
+    rows = _read_csv_checked(folder, record.get("summary.csv") or {}, experiments)
     return {"summary": rows, "arrays": arrays}
+
+
+def _read_verified(path: Path, rec: dict, folder: Path) -> bytes:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise _damaged(path, "is missing", folder) from None
+    except OSError as err:
+        raise _damaged(path, f"is unreadable ({err.strerror or err})", folder) from None
+    if files.sha256_hex(data) != rec.get("sha256"):
+        raise _damaged(path, "is not the file the sweep wrote (its sha256 differs from meta.json's record: "
+                             "truncated, edited or replaced)", folder)
+    return data
+
+
+def _read_npz_checked(folder: Path, rec: dict, experiments: list) -> dict:
+    path = folder / "results.npz"
+    data = _read_verified(path, rec, folder)
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise _damaged(path, f"is unreadable ({type(err).__name__})", folder) from None
+    want = rec.get("arrays") or {}
+    if set(arrays) != set(want):
+        extra, lack = sorted(set(arrays) - set(want)), sorted(set(want) - set(arrays))
+        raise _damaged(path, f"holds other arrays than recorded (missing {lack[:3]}, unexpected {extra[:3]})",
+                       folder)
+    shape_of = {e.get("name"): (len(e.get("settings", [])), e.get("restarts")) for e in experiments}
+    for k, v in arrays.items():
+        w = want[k]
+        name = max((n for n in shape_of if isinstance(n, str) and k.startswith(f"{n}.")), key=len, default=None)
+        if list(v.shape) != w.get("shape") or str(v.dtype) != w.get("dtype") or v.shape[:2] != shape_of.get(name):
+            raise _damaged(path, f"array {k!r} has shape {v.shape} and dtype {v.dtype}; the sweep wrote "
+                                 f"{tuple(w.get('shape', ()))} {w.get('dtype')} (settings x restarts "
+                                 f"{shape_of.get(name)})", folder)
+    return arrays
+
+
+def _read_csv_checked(folder: Path, rec: dict, experiments: list) -> list[dict]:
+    path = folder / "summary.csv"
+    data = _read_verified(path, rec, folder)
+    try:
+        reader = csv.reader(io.StringIO(data.decode()))
+        header = next(reader, [])
+        body = list(reader)
+    except (UnicodeDecodeError, csv.Error) as err:
+        raise _damaged(path, f"is unreadable ({type(err).__name__})", folder) from None
+    n_rows = sum(len(e.get("settings", [])) for e in experiments)
+    if header != rec.get("columns") or len(body) != n_rows or any(len(r) != len(header) for r in body):
+        raise _damaged(path, f"has {len(body)} rows of {len(header)} columns; the sweep wrote {n_rows} rows "
+                             f"(one per setting) of {len(rec.get('columns') or [])}", folder)
+    return [{k: _parse(v) for k, v in zip(header, r)} for r in body]
 
 
 def _parse(v: str):
@@ -259,83 +280,81 @@ def _parse(v: str):
 
 class FolderStore:
     """Chunk results as ``<folder>/chunks/<name>.npz``, each tagged with the
-    plan it belongs to, so that a resumed sweep reuses exactly the chunks of
-    its own plan (runner.execute's store interface)."""
+    plan it belongs to and its sha256 appended to ``chunks/SHA256SUMS`` once
+    it is written, so that a resumed sweep reuses exactly the chunks of its
+    own plan that verify (:func:`dmarl_jax.engine.execute.execute`'s store
+    interface). ``rejected`` collects (chunk, reason) of every chunk that
+    was there but did not verify; it is computed again."""
 
     def __init__(self, folder):
         self.dir = Path(folder) / "chunks"
+        self._sums: dict | None = None
+        self.rejected: list[tuple[str, str]] = []
 
     def path(self, name: str) -> Path:
         return self.dir / f"{name}.npz"
 
+    def sums(self) -> dict:
+        """``{file name: sha256}`` from SHA256SUMS (the last line of a name
+        wins; a line cut by a kill is ignored)."""
+        if self._sums is None:
+            self._sums = {}
+            try:
+                text = (self.dir / SUMS).read_text(errors="replace")
+            except FileNotFoundError:
+                text = ""
+            for line in text.split("\n")[:-1]:  # a last line without its newline was cut
+                digest, sep, name = line.partition("  ")
+                if sep and len(digest) == 64 and all(c in "0123456789abcdef" for c in digest) and name:
+                    self._sums[name] = digest
+        return self._sums
+
+    def compact(self) -> None:
+        """Rewrites SHA256SUMS with one whole line per chunk (a session's
+        first step, before it appends)."""
+        sums = self.sums()
+        if self.dir.is_dir():
+            files.atomic_write_text(self.dir / SUMS, "".join(f"{d}  {n}\n" for n, d in sorted(sums.items())))
+
     def load(self, name: str, plan_id: str, runs: int) -> dict | None:
-        """The chunk's arrays, or None when it is missing or not a chunk of
-        this plan with ``runs`` runs (then it is computed again)."""
+        """The chunk's arrays, or None when it is missing, does not match
+        its recorded sha256, or is not a chunk of this plan with ``runs``
+        runs (then it is computed again)."""
         p = self.path(name)
-        if not p.is_file():
-            return None
         try:
-            # Our own file object: np.load leaks the one it opens when the
-            # file is not a zip.
-            with open(p, "rb") as f, np.load(f) as z:
+            data = p.read_bytes()
+        except FileNotFoundError:
+            return None
+        except OSError as err:
+            return self._reject(name, f"unreadable ({err.strerror or err})")
+        want = self.sums().get(p.name)
+        if want is None:
+            return self._reject(name, "no checksum recorded (written when the sweep was killed)")
+        if files.sha256_hex(data) != want:
+            return self._reject(name, "changed since it was written (sha256 differs from chunks/SHA256SUMS)")
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile):  # not a whole npz (copied by hand, disk error)
-            return None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            return self._reject(name, "not a readable npz")
         if str(arrays.pop("_plan", "")) != plan_id:
-            return None
+            return self._reject(name, "a chunk of another plan")
         if any(not k.startswith("_") and v.shape[:1] != (runs,) for k, v in arrays.items()):
-            return None
+            return self._reject(name, f"not {runs} runs")
         return arrays
 
-    def save(self, name: str, plan_id: str, arrays: dict) -> None:
-        atomic_save_npz(self.path(name), {**arrays, "_plan": np.asarray(plan_id)})
-
-    def clean_temporaries(self) -> None:
-        """Removes temporary files that a killed write left behind."""
-        for d in (self.dir, self.dir.parent):
-            for p in d.glob(".*.tmp") if d.is_dir() else ():
-                p.unlink(missing_ok=True)
-
-
-class FolderLock:
-    """An exclusive advisory lock on a results folder (``<folder>/.lock``),
-    so two sweeps never write one folder. The kernel drops it when the
-    process dies, so a killed sweep leaves no stale lock."""
-
-    def __init__(self, folder):
-        self.path = Path(folder) / ".lock"
-        self._f = None
-
-    def acquire(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        f = open(self.path, "a")
-        try:
-            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as err:
-            f.close()
-            if err.errno in (errno.EAGAIN, errno.EACCES):
-                raise RuntimeError(f"another sweep is writing {self.path.parent}") from None
-            raise
-        self._f = f
-
-    def release(self) -> None:
-        if self._f is not None:
-            fcntl.flock(self._f.fileno(), fcntl.LOCK_UN)
-            self._f.close()
-            self._f = None
-
-    def __enter__(self):
-        self.acquire()
-        return self
-
-    def __exit__(self, *exc):
-        self.release()
-
-
-def read_json(path) -> dict | None:
-    """A JSON file's content, or None when it is missing or unreadable
-    (the manifest, and the meta.json a resumed sweep extends)."""
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
+    def _reject(self, name: str, reason: str) -> dict | None:
+        """Notes why chunk ``name`` is not used; returns None (not loaded)."""
+        if (name, reason) not in self.rejected:
+            self.rejected.append((name, reason))
         return None
+
+    def save(self, name: str, plan_id: str, arrays: dict) -> None:
+        digest = files.atomic_save_npz(self.path(name), {**arrays, "_plan": np.asarray(plan_id)})
+        with open(self.dir / SUMS, "a") as f:
+            f.write(f"{digest}  {self.path(name).name}\n")
+            f.flush()
+            os.fsync(f.fileno())
+        self.sums()[self.path(name).name] = digest
+
+

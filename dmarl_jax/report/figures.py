@@ -34,7 +34,7 @@ from dmarl_jax import config as C
 from dmarl_jax.config import grids
 from dmarl_jax.core import kinematics, robots
 from dmarl_jax.core.robots import Robot
-from dmarl_jax.engine import store
+from dmarl_jax.engine import files
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.report import metrics
 from dmarl_jax.report.tables import ranked, summaries, value_text
@@ -718,7 +718,7 @@ def _save(fig: Figure, path: Path, dpi: int) -> Path:
     # leave margins otherwise.
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    store.atomic_write_bytes(path, buf.getvalue())
+    files.atomic_write_bytes(path, buf.getvalue())
     return path
 
 

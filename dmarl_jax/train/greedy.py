@@ -38,6 +38,14 @@ class Reach(NamedTuple):
     path: jnp.ndarray
 
 
+def reach_bytes(spec: TrainSpec, record: bool = False) -> int:
+    """Bytes of one goal's :class:`Reach` as :func:`make_reach` returns it:
+    steps (int32), success (bool), final_distance (float32), q_final [J]
+    (float32) and, when recorded, path [max_steps + 1, J] (float32)."""
+    J, L = spec.env.n_joints, spec.env.max_steps
+    return 4 + 1 + 4 + 4 * J + (4 * (L + 1) * J if record else 0)
+
+
 def greedy_actions(spec: TrainSpec, q_tables, obs, words, tie_break: str = "first"):
     """[J] per-joint increments of the greedy policy at the env's per-joint
     observation ``obs`` [J], for tables [N, S, A] of ``spec.architecture``

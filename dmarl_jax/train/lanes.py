@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax.train.run import episode_tables, initial_state, make_init, make_step, result
-from dmarl_jax.train.spec import Params, RunState, TrainResult, TrainSpec
+from dmarl_jax.train.spec import Params, RunState, TrainResult, TrainSpec, check_params, key_batch
 
 
 # RunState fields whose batch axis is last in the batched loop (see
@@ -104,6 +104,11 @@ def make_train_batch(spec: TrainSpec, lanes: int | None | str = "auto"):
     busy while slow runs finish (lockstep otherwise idles the lanes of the
     fast runs). Either way each run's numbers depend only on its own key and
     params: never on the batch, the lane it ran on, or the lane count.
+
+    ``train_batch`` checks its inputs (:func:`dmarl_jax.train.spec.check_params`)
+    when it is traced: keys [N] and params of the spec's shapes and dtypes,
+    with a leading axis of N runs; called outside a trace, the params'
+    values must also be finite. It raises ValueError naming the field.
     """
     init = jax.vmap(make_init(spec))
     K = spec.episodes
@@ -171,7 +176,8 @@ def make_train_batch(spec: TrainSpec, lanes: int | None | str = "auto"):
         return jax.lax.while_loop(lambda c: c[4] < N, body, carry)[5]
 
     def train_batch(keys, params: Params) -> TrainResult:
-        N = keys.shape[0]
+        N = key_batch(keys, batch=True)
+        check_params(spec, params, batch=N)
         if N == 1:
             # XLA compiles a batch of one as scalar code whose sin/cos round
             # differently from the vectorised code of larger batches; running
@@ -192,10 +198,18 @@ def make_train(spec: TrainSpec):
     Pure and vmappable; ``jax.vmap(train)`` gives the same numbers as
     :func:`make_train_batch` (which is the faster way to batch: vmapping a
     ``while_loop`` selects between whole carries every iteration).
+
+    ``train`` checks its inputs as ``make_train_batch``'s does, for one run:
+    one key, and params of the spec's shapes and dtypes (at trace time),
+    with finite values when called outside a trace
+    (:func:`dmarl_jax.train.spec.check_params`; under ``jax.jit``, call it
+    on the concrete params first to check their values too).
     """
     batch = make_train_batch(spec)
 
     def train(key, params: Params) -> TrainResult:
+        key_batch(key, batch=False)
+        check_params(spec, params)
         out = batch(key[None], jax.tree.map(lambda x: x[None], params))
         return jax.tree.map(lambda x: x[0], out)
 

@@ -1,18 +1,21 @@
 """What a run is: its static structure (:class:`TrainSpec`), its traced
-values (:class:`Params`), the loop's carry (:class:`RunState`) and its
-outputs (:class:`TrainResult`)."""
+values (:class:`Params`, checked against a spec by :func:`check_params`),
+the loop's carry (:class:`RunState`) and its outputs (:class:`TrainResult`)."""
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
+import numpy as np
 import jax
 import jax.numpy as jnp
 
 from dmarl_jax.agents import architectures, learners
 from dmarl_jax.agents.base import TIE_BREAKS, AgentParams, Architecture, Learner
 from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState, JointTrigTables
+from dmarl_jax.core.rewards import RewardParams
+from dmarl_jax.core.robots import Robot
 
 #: A schedule: ``count -> value``, as optax's schedules
 #: (``optax.linear_schedule(0.5, 0.05, 100)`` is one), evaluated on the
@@ -106,6 +109,154 @@ class Params(NamedTuple):
 
     env: EnvParams
     agent: AgentParams
+
+
+@dataclasses.dataclass(frozen=True)
+class _Leaf:
+    """What one leaf of a run's :class:`Params` must be: its shape (without
+    a batch axis), its dtype, and the reason for the shape."""
+
+    shape: tuple
+    dtype: np.dtype
+    why: str
+
+
+#: The Robot fields that are flags (bool); every other Robot field is float32.
+_BOOL_ROBOT_FIELDS = ("prismatic", "wrap")
+#: The EnvParams fields with one value per joint ([J]) and per action ([A]).
+_PER_JOINT_ENV_FIELDS = ("step_size", "goal_q_low", "goal_q_high")
+_PER_ACTION_ENV_FIELDS = ("increments",)
+
+
+def param_layout(spec: TrainSpec) -> Params:
+    """The leaves one run's :class:`Params` must have under ``spec``, as
+    :func:`dmarl_jax.config.params` builds them: the Robot's fields, the
+    step sizes and the joint goal box [J] (J = ``spec.env.n_joints``), the
+    increments [A] (A = ``spec.env.n_actions``), every other field a
+    scalar; bool robot flags, float32 elsewhere.
+
+    Args:
+      spec: the run's static structure.
+
+    Returns:
+      A Params whose leaves are records of (shape, dtype, why): the shape
+      without a batch axis, and the reason for it.
+    """
+    J, A = spec.env.n_joints, spec.env.n_actions
+    f32, flag = np.dtype(np.float32), np.dtype(bool)
+    joint = f"one per joint, spec.env.n_joints = {J}"
+    scalar = _Leaf((), f32, "a scalar")
+    robot: dict[str, Any] = {f: _Leaf((J,), flag if f in _BOOL_ROBOT_FIELDS else f32, joint) for f in Robot._fields}
+    env: dict[str, Any] = {f: scalar for f in EnvParams._fields}
+    env.update({f: _Leaf((J,), f32, joint) for f in _PER_JOINT_ENV_FIELDS})
+    env.update({f: _Leaf((A,), f32, f"one per action, spec.env.n_actions = {A}") for f in _PER_ACTION_ENV_FIELDS})
+    reward: dict[str, Any] = {f: scalar for f in RewardParams._fields}
+    env.update(robot=Robot(**robot), reward=RewardParams(**reward))
+    agent: dict[str, Any] = {f: scalar for f in AgentParams._fields}
+    return Params(env=EnvParams(**env), agent=AgentParams(**agent))
+
+
+def _is_node(x) -> bool:
+    return isinstance(x, tuple) and hasattr(x, "_fields")
+
+
+def _leaves(expected, given, path: str):
+    """(path, expected leaf, given leaf) of every leaf of ``expected``,
+    checking that ``given`` has the same NamedTuple at every node."""
+    if not _is_node(expected):
+        yield path, expected, given
+        return
+    if type(given) is not type(expected):
+        raise ValueError(f"{path} must be of type {type(expected).__name__} (as dmarl_jax.config.params builds "
+                         f"it), got {type(given).__name__}")
+    for f in expected._fields:
+        yield from _leaves(getattr(expected, f), getattr(given, f), f"{path}.{f}")
+
+
+def _is_concrete(x) -> bool:
+    """A leaf whose values can be read on the host now (outside a trace)."""
+    if isinstance(x, jax.core.Tracer):
+        return False
+    if isinstance(x, jax.Array):
+        return x.is_fully_addressable
+    return isinstance(x, (np.ndarray, np.generic, float, int))
+
+
+def key_batch(keys, batch: bool) -> int:
+    """The number of runs ``keys`` are for, checking their shape.
+
+    Args:
+      keys: typed PRNG keys (``jax.random.key``) or raw uint32 key data
+        (one trailing axis of key words).
+      batch: a batch of keys ([B]) is expected, else one key.
+
+    Returns:
+      B for a batch, 1 for one key.
+
+    Raises:
+      ValueError: ``keys`` has another number of axes.
+    """
+    shape = tuple(np.shape(keys))
+    typed = jax.dtypes.issubdtype(keys.dtype, jax.dtypes.prng_key)
+    run_shape = shape if typed else shape[:-1]
+    if len(run_shape) != (1 if batch else 0):
+        want = "a batch of keys, shape (B,)" if batch else "one key, shape ()"
+        raise ValueError(f"keys have shape {shape}{'' if typed else ' (raw key data)'}, the call needs {want} "
+                         f"(jax.random.key; raw key data has one more trailing axis)")
+    return int(run_shape[0]) if batch else 1
+
+
+def check_params(spec: TrainSpec, params, batch: int | None = None) -> None:
+    """Checks ``params`` against ``spec``: :func:`dmarl_jax.train.make_train`
+    and :func:`dmarl_jax.train.make_train_batch` call it on their inputs.
+
+    What is checked where: the structure (a :class:`Params` of the library's
+    NamedTuples), every leaf's shape (:func:`param_layout`, with a leading
+    batch axis of ``batch`` runs when given) and dtype are static, so they
+    are checked whenever the function is traced (under a caller's
+    ``jax.jit``, ``jax.vmap`` or the sweep engine's sharded program too):
+    at trace time, adding nothing to the compiled program. Values are traced
+    under ``jax.jit``, so finiteness is checked only where they are concrete
+    (a call outside any trace, or a direct call of this function, say before
+    a ``jax.jit``); tracer leaves are skipped. Configs reach the engine
+    finite (:mod:`dmarl_jax.config.schema` refuses inf and NaN).
+
+    Dtypes are compared as JAX sees its inputs: float64 arrays and Python
+    floats become float32 when 64-bit mode is off (the default), the cast
+    every JAX input gets, and are accepted; other dtypes (float16,
+    bfloat16, integers for a float32 field, non-bool robot flags) are
+    refused, as are float64 leaves in 64-bit mode.
+
+    Args:
+      spec: the static structure the params must fit.
+      params: one run's Params, or a batch of them (every leaf with a
+        leading axis of ``batch`` runs).
+      batch: the number of runs, or None for one run.
+
+    Raises:
+      ValueError: one line naming the first offending field
+        (``params.env.robot.a has shape (2,), the spec needs (3,) ...``).
+    """
+    for path, want, x in _leaves(param_layout(spec), params, "params"):
+        if not hasattr(x, "shape") and not isinstance(x, (float, int, np.generic)):
+            raise ValueError(f"{path} must be an array ({want.why}, {want.dtype}), got {type(x).__name__}")
+        shape = tuple(np.shape(x))
+        full = want.shape if batch is None else (batch,) + want.shape
+        if batch is not None and shape[1:] == want.shape and len(shape) == len(full):
+            if shape[0] != batch:
+                raise ValueError(f"{path} has batch size {shape[0]}, the keys have batch size {batch}")
+        elif shape != full:
+            why = want.why if batch is None else f"a leading batch axis of {batch} runs, then {want.why}"
+            raise ValueError(f"{path} has shape {shape}, the spec needs {full} ({why})")
+        dtype = jax.dtypes.canonicalize_dtype(x.dtype if hasattr(x, "dtype") else np.result_type(x))
+        if dtype != want.dtype:
+            raise ValueError(f"{path} has dtype {dtype}, the spec needs {want.dtype}")
+        if dtype == np.float32 and _is_concrete(x):
+            v = np.asarray(x)
+            bad = ~np.isfinite(v)
+            if bad.any():
+                where = "" if batch is None else f" in run {int(np.argwhere(bad)[0][0])}"
+                raise ValueError(f"{path} must be finite, got {v[bad].flat[0]}{where}")
 
 
 class RunState(NamedTuple):

@@ -14,7 +14,7 @@ import pytest
 
 from builders import assert_same
 from dmarl_jax import config as C, sweep
-from dmarl_jax.engine import execute, store
+from dmarl_jax.engine import execute, files, folder, store
 from dmarl_jax.sweep import builtin_config_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -158,8 +158,7 @@ def test_results_folder_and_resume_after_an_interruption(tmp_path, monkeypatch, 
     assert main(*args, "--out", cut) == 2
     assert "--resume" in capsys.readouterr().err
     # So is a resume after the numeric code changed (unless forced).
-    manifest = json.loads((cut / "manifest.json").read_text())
-    (cut / "manifest.json").write_text(json.dumps({**manifest, "code": "0"}))
+    monkeypatch.setattr(folder, "code_fingerprint", lambda: "another")
     assert main("--resume", cut) == 2
     assert "code" in capsys.readouterr().err
     assert main("--resume", cut, "--force", "--quiet") == 0
@@ -295,7 +294,7 @@ def test_io_failures_are_one_line_and_leave_a_resumable_folder(tmp_path, monkeyp
     import shutil  # noqa: PLC0415
 
     out = tmp_path / "full"
-    real = store.atomic_save_npz
+    real = files.atomic_save_npz
     saved = []
 
     def fill_up(path, arrays, compress=False):
@@ -304,13 +303,13 @@ def test_io_failures_are_one_line_and_leave_a_resumable_folder(tmp_path, monkeyp
         saved.append(path)
         return real(path, arrays, compress)
 
-    monkeypatch.setattr(store, "atomic_save_npz", fill_up)
+    monkeypatch.setattr(files, "atomic_save_npz", fill_up)
     assert main("--config", SMOKE, "--chunk-runs", "4", "--out", out, "--quiet") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: cannot write ") and "No space left on device" in err[0]
     assert f"--resume {out}" in err[0] and "Traceback" not in err[0]
     assert len(list((out / "chunks").glob("*.npz"))) == 2 and not store.is_complete(out)
-    monkeypatch.setattr(store, "atomic_save_npz", real)
+    monkeypatch.setattr(files, "atomic_save_npz", real)
     assert main("--resume", out, "--quiet") == 0
     assert_same(store.load(out)["arrays"], {f"smoke.{k}": v for k, v in
                                             execute.run_experiment(C.load(SMOKE), chunk_runs=4).arrays.items()})
@@ -324,7 +323,7 @@ def test_io_failures_are_one_line_and_leave_a_resumable_folder(tmp_path, monkeyp
             removed.append(1)
         return real(path, arrays, compress)
 
-    monkeypatch.setattr(store, "atomic_save_npz", remove_then_save)
+    monkeypatch.setattr(files, "atomic_save_npz", remove_then_save)
     capsys.readouterr()
     assert main("--config", SMOKE, "--chunk-runs", "4", "--out", gone, "--quiet") == 2
     err = capsys.readouterr().err.strip().splitlines()

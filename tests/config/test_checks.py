@@ -119,8 +119,8 @@ BAD = [
      "sweep setting 1 (reward.n=30.0): Q values could reach"),
     ({"sweep": {"settings": [{"robot.name": "scara"}]}, "actions": {"step": [0.1, 0.1, 0.1]}},
      "sweep setting 0 (robot.name='scara'): actions.step has 3 entries; the robot has 4 joints"),
-    ({"sweep": {"grid": {"env.goal_r_low": [10.0, 50.0]}}, "env": {"goal": "annulus", "goal_r_high": 40.0}},
-     "sweep setting 1"),
+    ({"sweep": {"grid": {"env.goal_r_low": [10.0, 50.0]}}, "robot": {"name": "scara"},
+      "env": {"goal": "annulus", "goal_r_high": 40.0}}, "sweep setting 1 (env.goal_r_low=50.0): env.goal_r_low"),
     ({"sweep": {"grid": {"env.max_steps": [10**4, 10**5]}}, "experiment": {"restarts": 10**5, "episodes": 100}},
      "the sweep asks for more than 1e+12 environment steps"),
 ]

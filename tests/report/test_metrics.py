@@ -99,3 +99,57 @@ def test_path_ratio_and_sign_flips_hand_computed():
     np.testing.assert_allclose(M.path_ratio(both, np.stack([goal, goal]), 1.0), [9.5 / 9, length / 9])
     near = np.array([[9.5, 0, 0], [9.6, 0, 0]])
     assert M.path_ratio(near, goal, 1.0) == pytest.approx(0.1 / 1.0)
+
+
+def summary_curves():
+    """Four runs of K = 12 episodes; successful episodes take 10 + their index steps, failed ones 400."""
+    success = np.stack([curve("111111111111"),   # first_streak: 0
+                        curve("000011100001"),   # 4 (episodes 4-6)
+                        curve("010110111011"),   # 6 (episodes 6-8)
+                        curve("110110110110")])  # never: streaks of 2 only
+    steps = np.where(success, 10 + np.arange(12), 400)
+    return success, steps
+
+
+def test_summarize_statistics_by_hand():
+    success, steps = summary_curves()
+    s = M.summarize(success, steps, "first_streak", last=4)
+    assert s["definition"] == "first_streak" and s["runs"] == 4
+    # Converged runs at 0, 4 and 6; the fourth never.
+    assert s["converged"] == 0.75
+    assert s["mean"] == pytest.approx(10 / 3)  # (0 + 4 + 6) / 3: the never-converged run left out
+    assert s["median"] == 4.0 and s["best"] == 0 and s["worst"] == 6
+    assert s["mean_censored"] == pytest.approx(5.5)  # (0 + 4 + 6 + 12) / 4
+    # Successes: 12 + 4 + 8 + 8 = 32 of 48 episodes.
+    assert s["success_rate"] == pytest.approx(2 / 3)
+    # The last 4 episodes (8..11) hold 4 + 1 + 3 + 2 = 10 successes of 16 (the first 4 hold 9).
+    assert s["final_success_rate"] == pytest.approx(0.625)
+    # Their steps: run 0 18 + 19 + 20 + 21, run 1 21, run 2 18 + 20 + 21, run 3 19 + 20: 197 / 10.
+    assert s["final_steps"] == pytest.approx(19.7)
+    # The default last 10 (episodes 2..11): 10 + 4 + 7 + 6 = 27 of 40 (the first 10 hold 26).
+    assert M.summarize(success, steps, "first_streak")["final_success_rate"] == pytest.approx(0.675)
+
+
+def test_summarize_uses_the_named_definition_and_defaults_to_sustained_success():
+    success, steps = summary_curves()
+    # sustained_success on K = 12: windows of 10 start at 0, 1, 2 and need 9 successes. Run 0: 0.
+    # Run 1: the windows hold 3, 3, 4: never. Run 2: 6, 7, 7: never. Run 3: 7, 7, 6: never.
+    s = M.summarize(success, steps)
+    assert s["definition"] == "sustained_success"
+    assert s["converged"] == 0.25 and s["mean"] == 0.0 and s["best"] == 0 and s["worst"] == 0
+    assert s["mean_censored"] == pytest.approx(9.0)  # (0 + 3 x 12) / 4
+    assert s["ci_low"] == 0.0 and s["ci_high"] == 0.0  # one converged run: a zero-width interval
+
+
+def test_summarize_nothing_converged():
+    K = 15
+    success = np.zeros((3, K), bool)
+    success[1, -2:] = True  # two late successes, too few for any definition
+    steps = np.where(success, 25, 400)
+    s = M.summarize(success, steps)
+    assert s["converged"] == 0.0 and s["mean_censored"] == 15.0
+    assert np.isnan(s["mean"]) and np.isnan(s["median"]) and np.isnan(s["ci_low"]) and np.isnan(s["ci_high"])
+    assert s["best"] == -1 and s["worst"] == -1
+    assert s["final_success_rate"] == pytest.approx(2 / 30) and s["final_steps"] == 25.0
+    # No success among the last episodes: final_steps is NaN.
+    assert np.isnan(M.summarize(np.zeros((2, K), bool), np.full((2, K), 400))["final_steps"])
