@@ -52,7 +52,8 @@ def parse_args(argv):
         description="Train (or load) per-joint Q tables and use their greedy policy as a "
                     "controller: reach N fresh random goals and report success and steps.")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--config", metavar="FILE", help="TOML config to train (one setting)")
+    src.add_argument("--config", metavar="FILE|NAME",
+                     help="TOML config to train (one setting): a file, or a shipped config's name")
     src.add_argument("--load", metavar="FILE.npz", help="a controller saved with --save")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value before training (repeatable)")

@@ -50,8 +50,11 @@ def parse_args(argv):
         prog="python -m dmarl_jax.sweep",
         description="Train MA-SARSA agents for every setting x restart of the given configs "
                     "and report episodes to convergence.")
-    p.add_argument("--config", action="append", metavar="FILE",
-                   help="a TOML config (repeatable, one experiment each); default: the paper's two robots")
+    p.add_argument("--config", action="append", metavar="FILE|NAME",
+                   help="a TOML config file, or a shipped config's name (see --list-configs); repeatable, one "
+                        "experiment each; default: the paper's two robots")
+    p.add_argument("--list-configs", action="store_true",
+                   help="print the shipped configs' names (one a line, with experiment and robot) and exit")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value in every config, e.g. --set agent.alpha=0.5, "
                         "--set sweep.chunk_runs=64 (repeatable)")
@@ -157,6 +160,9 @@ def _error(message: str) -> int:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
+    if args.list_configs:
+        print("\n".join(C.shipped_listing()))
+        return 0
     # Ctrl-C and SIGTERM interrupt at any moment, even where the parent
     # process asked to ignore them (a job started in the background).
     _SIGNALLED.clear()
@@ -255,7 +261,8 @@ def _merge(out: Path, shards, command, log, repair: bool = False) -> int:
     return 0
 
 
-if __name__ == "__main__":
+def console_main() -> int:
+    """The command (``python -m dmarl_jax.sweep`` and ``dmarl-sweep``): :func:`main`'s exit status."""
     code = main()
     if code in (130, 143):
         # An interrupted XLA computation may still be running on its threads, and the interpreter's
@@ -263,4 +270,8 @@ if __name__ == "__main__":
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
-    sys.exit(code)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(console_main())

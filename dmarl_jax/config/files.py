@@ -1,32 +1,119 @@
-"""Configs as files and text: reading a TOML file, writing a config back as
-TOML, and changing values (``--set``), each change validated as a whole."""
+"""Configs as files and text: reading a TOML file or a shipped config by
+name, writing a config back as TOML, and changing values (``--set``), each
+change validated as a whole."""
 
 from __future__ import annotations
 
+import os
 import re
 import tomllib
+from importlib import resources
 from pathlib import Path
 
 from dmarl_jax.config import grids
 from dmarl_jax.config.checks import Progress, check_settings, validate
-from dmarl_jax.config.schema import MAX_NESTING, ConfigError, coerce, field_of, nesting_error
+from dmarl_jax.config.schema import MAX_NESTING, ConfigError, coerce, field_of, nesting_error, suggest
+
+#: The file suffix of a config; a shipped config's name is its file's stem.
+SUFFIX = ".toml"
+
+
+def shipped_folder() -> Path:
+    """The folder of the configs shipped inside the package
+    (``dmarl_jax/configs``; ``configs/`` in a checkout points to it)."""
+    return Path(str(resources.files("dmarl_jax") / "configs"))
+
+
+def shipped() -> list[str]:
+    """The names of the shipped configs, sorted: what ``load(name)`` and
+    ``--config NAME`` accept besides a file."""
+    return sorted(p.stem for p in shipped_folder().glob(f"*{SUFFIX}") if p.is_file())
+
+
+def _stem(name: str) -> str:
+    """A config's name without its ``.toml``."""
+    return name.removesuffix(SUFFIX)
+
+
+def shipped_path(name: str) -> Path:
+    """The file of the shipped config ``name`` (``"paper_scara"`` or
+    ``"paper_scara.toml"``).
+
+    Raises:
+      ConfigError: no shipped config has that name (the names are listed).
+    """
+    stem, names = _stem(name), shipped()
+    if stem not in names:
+        raise ConfigError(f"{name}: no shipped config of that name{suggest(stem, names)}; "
+                          f"allowed: {', '.join(names)}")
+    return shipped_folder() / f"{stem}{SUFFIX}"
+
+
+def find(path) -> Path:
+    """The file that :func:`load` reads for ``path``: ``path`` itself when it
+    exists (an existing path always wins, whatever the folder), else the
+    shipped config of that name when ``path`` is a bare name (no folder
+    part; with or without ``.toml``).
+
+    Raises:
+      ConfigError: one line naming what was looked for: ``path`` is a
+        folder, or neither a file nor a shipped config (whose names it
+        lists).
+    """
+    text = os.fspath(path)
+    allowed = f"allowed: a TOML file or a shipped config's name: {', '.join(shipped())}"
+    if not text:
+        raise ConfigError(f"an empty config name; {allowed}")
+    given = Path(text)
+    try:
+        exists, is_file = given.exists(), given.is_file()
+    except OSError as err:
+        raise ConfigError(f"{text}: cannot read: {err.strerror or err}") from None
+    if exists:
+        if not is_file:
+            raise ConfigError(f"{text}: no such config file (it exists, but not as a file)")
+        return given
+    names = shipped()
+    if given.name == text:  # a bare name
+        stem = _stem(text)
+        if stem in names:
+            return shipped_folder() / f"{stem}{SUFFIX}"
+        raise ConfigError(f"{text}: no such config file, nor a shipped config of that name"
+                          f"{suggest(stem, names)}; {allowed}")
+    stem = _stem(given.name)
+    hint = f" (the shipped config {stem!r} is found by its name alone)" if stem in names else ""
+    raise ConfigError(f"{text}: no such config file{hint}; {allowed}")
+
+
+def shipped_listing() -> list[str]:
+    """One line per shipped config: its name, then its experiment's name
+    and robot (``python -m dmarl_jax.sweep --list-configs``)."""
+    width = max((len(n) for n in shipped()), default=0)
+    lines = []
+    for name in shipped():
+        cfg = load(shipped_path(name))
+        sweep = f", a {cfg['sweep']['mode']} sweep" if cfg.get("sweep") else ""
+        lines.append(f"{name:<{width}}  experiment {cfg['experiment']['name']}, robot {cfg['robot']['name']}, "
+                     f"{cfg['experiment']['restarts']} restarts{sweep}")
+    return lines
 
 
 def load(path, progress: Progress | None = None) -> dict:
-    """Reads and validates a TOML config file.
+    """Reads and validates a TOML config: a file, or a shipped config by
+    name (:func:`find`: an existing file always wins).
 
     Args:
-      path: the file.
+      path: the file, or a shipped config's name (``"paper_scara"``, see
+        :func:`shipped`).
       progress: called with a line of text while a large sweep is checked
         (:func:`dmarl_jax.config.checks.check_settings`); default silent.
 
     Raises:
-      ConfigError: the file is missing, unreadable, not TOML, nests arrays
-        too deep (:data:`~dmarl_jax.config.schema.MAX_NESTING`), or invalid.
+      ConfigError: the file is missing (and no shipped config has that
+        name), unreadable, not TOML, nests arrays too deep
+        (:data:`~dmarl_jax.config.schema.MAX_NESTING`), or invalid.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such config file")
+    path = find(path)
     try:
         text = path.read_text(encoding="utf-8")
         deep = too_deep_key(text)

@@ -16,7 +16,6 @@ import dataclasses
 import datetime as dt
 import os
 import time
-from importlib import resources
 from pathlib import Path
 from typing import Callable
 
@@ -37,7 +36,7 @@ DEFAULT_CONFIGS = (
 
 def builtin_config_path(name: str) -> Path:
     """Path of a config shipped with the package (configs/ in the repo)."""
-    return Path(str(resources.files("dmarl_jax") / "configs" / name))
+    return C.shipped_path(name)
 
 
 @dataclasses.dataclass(frozen=True)

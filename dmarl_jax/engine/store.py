@@ -42,15 +42,50 @@ META_VERSION = 2
 SUMS = "SHA256SUMS"
 
 
-def git_revision() -> str | None:
-    """The checkout's commit, or None outside a git checkout."""
-    here = Path(__file__).resolve().parent
+def _git(folder: Path, *args: str) -> str | None:
+    """The output of ``git -C folder ARGS`` (stripped), or None when git is
+    missing or fails. Git's own environment variables are left out (a
+    GIT_DIR set by a caller would name another repository), and git takes
+    no optional lock (a concurrent commit in the checkout is not disturbed)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
+    env["GIT_OPTIONAL_LOCKS"] = "0"
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
-                             timeout=5, check=False)
+        out = subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=10,
+                             check=False, env=env, stdin=subprocess.DEVNULL)
     except (OSError, subprocess.SubprocessError):
         return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def git_revision(package: Path | None = None) -> dict | None:
+    """The revision of this project's own checkout that the package is
+    imported from: ``{"commit": <40-hex sha of HEAD>, "dirty": <bool>}``,
+    dirty when a tracked file differs from HEAD (untracked files do not
+    count). None unless the package's folder sits at the top of a git work
+    tree that tracks the package's ``__init__.py``: an installed package
+    (a wheel in a virtual environment, even one inside another
+    repository) records None, never another repository's revision; None
+    too where git is missing or the checkout has no commit.
+
+    Args:
+      package: the package folder (default: dmarl_jax's own).
+    """
+    package = Path(dmarl_jax.__file__).parent if package is None else Path(package)
+    try:
+        package = package.resolve(strict=True)
+    except OSError:
+        return None
+    root = package.parent
+    top = _git(root, "rev-parse", "--show-toplevel")
+    if not top or Path(top).resolve() != root:
+        return None
+    if _git(root, "ls-files", "--error-unmatch", "--", f"{package.name}/__init__.py") is None:
+        return None
+    commit = _git(root, "rev-parse", "--verify", "--quiet", "HEAD^{commit}")
+    status = _git(root, "status", "--porcelain", "--untracked-files=no")
+    if not commit or status is None:
+        return None
+    return {"commit": commit, "dirty": bool(status)}
 
 
 def environment_info() -> dict:

@@ -239,7 +239,8 @@ def test_cli_missing_file_in_a_real_process(tmp_path):
     p = subprocess.run([sys.executable, "-m", "dmarl_jax.sweep", "--config", str(tmp_path / "nope.toml"),
                         "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 2 and "Traceback" not in p.stderr
-    assert p.stderr.strip() == f"error: {tmp_path / 'nope.toml'}: no such config file"
+    line = p.stderr.strip()
+    assert "\n" not in line and line.startswith(f"error: {tmp_path / 'nope.toml'}: no such config file; allowed: ")
     assert not out.exists()
 
 

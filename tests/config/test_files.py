@@ -1,6 +1,7 @@
 """Config files and changes: the shipped configs load and round-trip,
-files that cannot be read are refused in one line, ``--set`` values are
-checked with every setting."""
+files that cannot be read are refused in one line (listing the shipped
+names where no file is found), ``--set`` values are checked with every
+setting."""
 
 import tomllib
 from pathlib import Path
@@ -16,6 +17,9 @@ CONFIGS = sorted((Path(__file__).resolve().parents[2] / "configs").glob("*.toml"
 def test_configs_folder_is_the_shipped_one():
     names = {p.name for p in CONFIGS}
     assert {"paper_planar.toml", "paper_scara.toml", "smoke.toml"} <= names
+    # configs/ at the top of the checkout is the package's folder, found by name.
+    assert sorted(p.stem for p in CONFIGS) == C.shipped()
+    assert CONFIGS[0].parent.resolve() == C.shipped_folder().resolve()
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
@@ -29,8 +33,10 @@ def test_shipped_configs_validate_and_round_trip(path):
 
 
 def test_missing_and_invalid_files(tmp_path):
-    with pytest.raises(C.ConfigError, match="no such config file"):
+    with pytest.raises(C.ConfigError, match="no such config file; allowed: a TOML file or a shipped config's name: "
+                       ) as err:
         C.load(tmp_path / "nope.toml")
+    assert str(err.value).endswith(", ".join(C.shipped())) and "\n" not in str(err.value)
     bad = tmp_path / "bad.toml"
     bad.write_text("[agent\nalpha = ")
     with pytest.raises(C.ConfigError, match="not valid TOML"):
@@ -48,7 +54,8 @@ def test_set_value_and_parse_value():
 
 def test_set_value_checks_keys_values_and_every_setting():
     cfg = C.validate(tomllib.loads(builtin("smoke.toml").read_text()))
-    with pytest.raises(C.ConfigError, match=r"^--set agent\.alpah: unknown key agent\.alpah \(did you mean 'alpha'\?\)"):
+    with pytest.raises(C.ConfigError,
+                       match=r"^--set agent\.alpah: unknown key agent\.alpah \(did you mean 'alpha'\?\)"):
         C.set_value(cfg, "agent.alpah", 0.1, source="--set agent.alpah")
     with pytest.raises(C.ConfigError, match="unknown section"):
         C.set_value(cfg, "agnet.alpha", 0.1)
@@ -74,7 +81,7 @@ def test_with_overrides_applies_all_keys_before_validating():
 
 
 def test_unreadable_and_non_utf8_files(tmp_path):
-    with pytest.raises(C.ConfigError, match="no such config file"):
+    with pytest.raises(C.ConfigError, match=r"no such config file \(it exists, but not as a file\)$"):
         C.load(tmp_path)  # a folder
     binary = tmp_path / "bin.toml"
     binary.write_bytes(b"\xff\xfe[agent]\n")
