@@ -14,7 +14,8 @@ import pytest
 from dmarl_jax import config as C
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.engine.plan import setting_configs
-from dmarl_jax.report import metrics as M, tables
+from dmarl_jax.report import metrics as M
+from dmarl_jax.report import tables
 
 NEVER = M.NEVER
 
@@ -244,7 +245,8 @@ def single_result(robot="planar_3link", name="t"):
 
 def test_print_table_of_one_setting_reads_back():
     long_name = "x" * 8 + "abcdefghijklmnopqrstuvwx"  # 32 characters; the table shows the last 24
-    lines = printed(tables.print_table, [single_result(name=long_name), single_result("puma560")])
+    never = result(np.zeros((1, 3, 12), bool), np.full((1, 3, 12), 400), experiment={"name": "never"})
+    lines = printed(tables.print_table, [single_result(name=long_name), single_result("puma560"), never])
     assert lines[0].split() == ["robot", "protocol", "definition", "runs", "mean", "median", "best", "conv.",
                                 "95%", "CI", "final", "paper", "mean", "paper", "best"]
     assert lines[1] == "-" * len(lines[0])
@@ -260,6 +262,9 @@ def test_print_table_of_one_setting_reads_back():
     # A robot the paper did not use: no paper figures.
     assert [r[:3] for r in rows[4:8]] == [["puma560", "t", d] for d in M.DEFINITIONS]
     assert all(r[-2:] == ["-", "-"] for r in rows[4:8])
+    # No run converged under any definition: no statistics but the fractions.
+    assert [ln.split() for ln in lines[10:14]] == [["planar_3link", "never", d, "3", "-", "-", "-", "0.00", "[-,",
+                                                    "-]", "0.00", "50", "4"] for d in M.DEFINITIONS]
     text = "\n".join(lines)
     assert f"headline definition sustained_success: {M.DEFINITIONS['sustained_success'].text}" in text
     # No ranking for an experiment of one setting.
