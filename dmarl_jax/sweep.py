@@ -143,7 +143,7 @@ def _environment(p: plan_mod.Plan) -> dict:
     return env
 
 
-#: The signal that asked the running sweep to stop (None: none yet).
+#: The signals that asked the running sweep to stop (empty: none yet).
 _SIGNALLED: list = []
 
 

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -213,8 +214,17 @@ def test_a_folder_stopped_before_its_manifest_says_to_start_again(tmp_path, caps
 
 # -- interrupts -----------------------------------------------------------------------
 
+def _catches_sigint(pid: int) -> bool:
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next((line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), "0")
+    return bool(int(caught, 16) & (1 << (signal.SIGINT - 1)))
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", [0.5, 3.0])
+@pytest.mark.parametrize("delay", [0.0, 0.5, 3.0])
 def test_ctrl_c_at_any_moment_stops_with_exit_130(tmp_path, delay):
     out = tmp_path / "run"
     env = dict(os.environ, JAX_PLATFORMS="cpu")
@@ -223,6 +233,11 @@ def test_ctrl_c_at_any_moment_stops_with_exit_130(tmp_path, delay):
            "--set", "experiment.episodes=50", "--chunk-runs", "4", "--out", str(out), "--quiet"]
     p = subprocess.Popen(["sh", "-c", "trap '' INT; exec \"$@\"", "sh", *cmd], env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
+    # Before the interpreter runs the command's first lines nothing can catch a signal; from then on
+    # (Linux shows it in /proc: SIGINT, signal 2, in the caught mask) every moment counts.
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not _catches_sigint(p.pid):
+        time.sleep(0.01)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
