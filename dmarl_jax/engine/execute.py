@@ -157,7 +157,7 @@ class ExperimentResult:
     cache: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
 
-def missing(p: Plan, store, plan_id: str) -> list[tuple]:
+def _missing(p: Plan, store, plan_id: str) -> list[tuple]:
     """(experiment, group, chunk) of every chunk ``store`` lacks. On several
     hosts process 0's view is broadcast, so that every process runs the same
     sequence of sharded calls."""
@@ -193,7 +193,7 @@ def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable
     store = store if store is not None else MemoryStore()
     mesh = sharding.batch_mesh(p.n_devices)
     plan_id = p.id
-    todo = missing(p, store, plan_id)
+    todo = _missing(p, store, plan_id)
     compile_s: dict = {}
     memory: dict = {}
     exes = {}
