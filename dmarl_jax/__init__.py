@@ -7,6 +7,7 @@ The package is layered; each layer imports only the ones above it here:
 - ``agents``: TD targets, action selection, schedules, learners, architectures;
 - ``train``: one run as a pure function, the lockstep lane batcher, greedy rollouts;
 - ``config``: the TOML schema, its checks, sweep grids, the build of specs and params;
+- ``interop``: ``make`` (gymnax's), the Gymnasium env and vector env;
 - ``engine``: plans, execution, sharding, the results store, controllers;
 - ``report``: metrics, tables, figures;
 - ``cli_common``: what the command lines share (one-line argument errors);
@@ -14,7 +15,8 @@ The package is layered; each layer imports only the ones above it here:
 
 ``dmarl_jax.env``, ``dmarl_jax.robots``, ``dmarl_jax.kinematics`` and
 ``dmarl_jax.metrics`` name the modules of ``core`` and ``report`` that users
-reach for most (loaded on first use).
+reach for most, and ``dmarl_jax.make(name)`` builds an env and its params
+from a config, as ``gymnax.make`` (all loaded on first use).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ _SHORT_NAMES = {
 
 
 def __getattr__(name: str):
+    if name == "make":
+        return importlib.import_module("dmarl_jax.interop.make").make
     if name in _SHORT_NAMES:
         return importlib.import_module(_SHORT_NAMES[name])
     raise AttributeError(f"module 'dmarl_jax' has no attribute {name!r}")

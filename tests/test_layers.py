@@ -9,8 +9,8 @@ import dmarl_jax
 
 ROOT = Path(dmarl_jax.__file__).parent
 #: Lowest first; the command lines (top-level modules) sit above everything.
-LAYERS = ("core", "agents", "train", "config", "engine", "report", "cli_common")
-CLI = ("sweep", "control", "plots")
+LAYERS = ("core", "agents", "train", "config", "interop", "engine", "report", "cli_common")
+CLI = ("sweep", "control", "plots", "export")
 
 
 def module_name(path: Path) -> str:

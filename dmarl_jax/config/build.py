@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from dmarl_jax.agents import architectures, learners
 from dmarl_jax.agents.base import AgentParams
-from dmarl_jax.config.schema import SCHEMA
+from dmarl_jax.config.schema import SCHEMA, ConfigError
 from dmarl_jax.core import robots
 from dmarl_jax.core.env import EnvParams, EnvSpec
 from dmarl_jax.core.kinematics import position_single
@@ -77,11 +77,20 @@ def env_spec(cfg: dict) -> EnvSpec:
         elbow_joint=min(cfg["reward"]["elbow_joint"], n_joints(cfg) - 1),
         max_steps=cfg["env"]["max_steps"],
         kinematics=cfg["env"]["kinematics"],
+        observation=cfg["observation"]["kind"],
     )
 
 
 def train_spec(cfg: dict, trace_episodes=(), return_q=False) -> TrainSpec:
-    """The static part of a config: shapes, learner, architecture, options."""
+    """The static part of a config: shapes, learner, architecture, options.
+
+    Raises:
+      ConfigError: ``observation.kind`` is not ``indices`` (the tabular
+        learners index their tables with it).
+    """
+    if cfg["observation"]["kind"] != "indices":
+        raise ConfigError(f"observation.kind is {cfg['observation']['kind']!r}; the tabular learners need "
+                          f"'indices' (a continuous observation is for dmarl_jax.make and the PPO baseline)")
     ag = cfg["agent"]
     return TrainSpec(env=env_spec(cfg), episodes=cfg["experiment"]["episodes"],
                      learner=learners.get(ag["learner"]),

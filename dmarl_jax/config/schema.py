@@ -118,6 +118,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "goal_z": _f("float_or_home", "home", "annulus goals: z, or 'home' for the tool z at home"),
     },
     "observation": {
+        "kind": _f("str", "indices", "indices: each agent's state index (the tabular learners'); continuous: a "
+                   "float32 vector of the joints' cos and sin and the tool and goal positions (function "
+                   "approximators: dmarl_jax.make, the PPO baseline)", static=True, choices=observations.KINDS),
         "joint_bins": _f("ints", 0, "joint-angle bins per agent (one count, or one per joint); 0 = goal index "
                          "only", static=True,
                          rng=_rng(0, 4096)),

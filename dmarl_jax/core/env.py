@@ -1,7 +1,15 @@
-"""The reaching task as a pure environment: reset and step, gymnax style.
+"""The reaching task as a pure environment in gymnax's protocol.
 
-``reset`` and ``step`` are built from three pieces, which the training loop
-calls too: :meth:`ReachEnv.start` (an episode's first state), :meth:`ReachEnv.advance`
+:class:`ReachEnv` implements gymnax 1.1's ``Environment`` protocol natively
+(no gymnax import): ``reset(key, params=None)``, ``step(key, state, action,
+params=None)`` with its automatic reset and ``info["final_observation"]``,
+``step_env``, ``reset_env``, ``get_obs``, ``is_terminal``, ``discount``,
+``default_params``, ``name``, ``num_actions``, ``action_space`` and
+``observation_space``, so gymnax's wrappers and PureJaxRL-style loops drive
+it. :func:`dmarl_jax.make` builds one from a config.
+
+The training loop steps the same class through three pieces:
+:meth:`ReachEnv.start` (an episode's first state), :meth:`ReachEnv.advance`
 (the joints after one action per joint) and :meth:`ReachEnv.evaluate` (what
 a state looks like to the agents: observation, reward, termination).
 :meth:`ReachEnv.autostep` is a step with a deferred automatic reset: where
@@ -17,7 +25,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from dmarl_jax.core import observations, rewards
+from dmarl_jax.core import observations, rewards, spaces
 from dmarl_jax.core.kinematics import (apply_joint_limits, joint_trig, position_from_trig,
                                        position_single, rotate)
 from dmarl_jax.core.robots import Robot
@@ -47,6 +55,9 @@ class EnvSpec:
       reward_kind: one of :data:`dmarl_jax.rewards.REWARD_KINDS`.
       elbow_joint: joint index the ``authors`` reward penalises when < 0.
       max_steps: step limit; reaching it truncates the episode.
+      observation: ``indices`` ([J] int32 per-agent states, what the
+        tabular learners see) or ``continuous`` (the float32 vector of
+        :func:`dmarl_jax.core.observations.continuous`).
       kinematics: ``exact`` (every position from the sin and cos of the
         joint angles) or ``rotated`` (each joint's (cos, sin) carried in
         the state and turned by its action's precomputed increment, limits
@@ -66,11 +77,12 @@ class EnvSpec:
     elbow_joint: int = 1
     max_steps: int = 400
     kinematics: str = "exact"
+    observation: str = "indices"
 
     def __post_init__(self):
         checks = (("angle_mode", observations.ANGLE_MODES), ("goal_mode", GOAL_MODES),
                   ("start", START_MODES), ("reward_kind", rewards.REWARD_KINDS),
-                  ("kinematics", KINEMATICS))
+                  ("kinematics", KINEMATICS), ("observation", observations.KINDS))
         for field, allowed in checks:
             if getattr(self, field) not in allowed:
                 raise ValueError(f"EnvSpec.{field} must be one of {allowed}, got {getattr(self, field)!r}")
@@ -131,6 +143,11 @@ class EnvState(NamedTuple):
     t: jnp.ndarray
     trig: jnp.ndarray | None = None
 
+    @property
+    def time(self) -> jnp.ndarray:
+        """gymnax's name of the step count ``t``."""
+        return self.t
+
 
 class JointTrigTables(NamedTuple):
     """What the ``rotated`` kinematics precompute per run
@@ -162,7 +179,8 @@ def uniforms_from_bits(bits: jnp.ndarray) -> jnp.ndarray:
 class Evaluation(NamedTuple):
     """What the agents see of a state (:meth:`ReachEnv.evaluate`).
 
-    obs: [J] int32 per-agent state indices; pos: [3] end-effector position;
+    obs: [J] int32 per-agent state indices (or the ``continuous``
+    observation, float32 [2 J + 9]); pos: [3] end-effector position;
     distance: its distance to the goal; reward: the reward of arriving in
     this state; terminated: the goal is reached (SARSA must not bootstrap);
     truncated: the step limit is hit first (SARSA bootstraps).
@@ -183,10 +201,20 @@ class ReachEnv:
     by :meth:`reset` from its key (the training loop draws its goals from its
     own counter-based words and passes them to :meth:`start` and
     :meth:`autostep`).
+
+    Args:
+      spec: the static structure.
+      params: what :attr:`default_params` returns (``reset`` and ``step``
+        use it when given no params); :func:`dmarl_jax.make` sets the
+        config's.
+      name: :attr:`name` (the config's name with :func:`dmarl_jax.make`).
     """
 
-    def __init__(self, spec: EnvSpec):
-        self.spec = spec
+    def __init__(self, spec: EnvSpec, params: EnvParams | None = None, name: str = "ReachEnv"):
+        self.spec, self._params, self._name = spec, params, name
+
+    def __repr__(self) -> str:
+        return f"ReachEnv({self._name!r}, {self.spec})"
 
     @property
     def rotated(self) -> bool:
@@ -269,41 +297,131 @@ class ReachEnv:
             reached = reached & (q_elbow >= 0)
         truncated = (state.t >= self.spec.max_steps) & ~reached
         r = rewards.reward(self.spec.reward_kind, dist, reached, truncated, q_elbow, params.reward)
-        obs = observations.observe(params.robot, state.q, pos, state.goal, params.dead_zone,
-                                   self.spec.n_bins, self.spec.angle_mode)
+        if self.spec.observation == "continuous":
+            obs = observations.continuous(params.robot, state.q, pos, state.goal)
+        else:
+            obs = observations.observe(params.robot, state.q, pos, state.goal, params.dead_zone,
+                                       self.spec.n_bins, self.spec.angle_mode)
         return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached,
                           truncated=truncated)
 
-    # -- gymnax-style API ----------------------------------------------------
-    def reset(self, key, params: EnvParams, state: EnvState | None = None,
-              tables: JointTrigTables | None = None):
-        """Returns (obs [J], state) of a new episode with a goal drawn from
-        ``key``. ``state`` (optional) is the finished episode's, from which
+    # -- gymnax's protocol ----------------------------------------------------
+    @property
+    def default_params(self) -> EnvParams:
+        """The params ``reset`` and ``step`` use when given none."""
+        if self._params is None:
+            raise ValueError("this ReachEnv has no default params: pass params to reset and step, or build "
+                             "the env with dmarl_jax.make(name) or ReachEnv(spec, params)")
+        return self._params
+
+    @property
+    def name(self) -> str:
+        return self._name
+
+    @property
+    def num_actions(self) -> int:
+        """Choices of each joint's agent (the action is one per joint:
+        :meth:`action_space`)."""
+        return self.spec.n_actions
+
+    def action_space(self, params: EnvParams | None = None) -> spaces.MultiDiscrete:
+        """[J] int32, one increment index in 0 .. n_actions - 1 per joint."""
+        return spaces.MultiDiscrete([self.spec.n_actions] * self.spec.n_joints)
+
+    def observation_space(self, params: EnvParams | None = None):
+        """``indices``: MultiDiscrete, [J] states in 0 .. n_states - 1;
+        ``continuous``: a Box, float32 [2 J + 9] (gymnax's Box where gymnax is
+        installed; see :mod:`dmarl_jax.core.spaces`)."""
+        J = self.spec.n_joints
+        if self.spec.observation == "continuous":
+            low, high = observations.continuous_bounds(J)
+            return spaces.box(low, high, (observations.n_features(J),), jnp.float32)
+        return spaces.MultiDiscrete([self.spec.n_states] * J)
+
+    def reset_env(self, key, params: EnvParams, state: EnvState | None = None,
+                  tables: JointTrigTables | None = None):
+        """(obs, state) of a new episode with a goal drawn from ``key``.
+        ``state`` (optional) is the finished episode's, from which
         ``continue`` mode starts. ``tables``: the ``rotated`` kinematics'
         (:meth:`trig_tables`; computed from ``params`` when not given)."""
         u = jax.random.uniform(key, (self.spec.n_goal_uniforms,), jnp.float32)
         new = self.start(self.sample_goal(u, params), params, state, tables)
         return self.evaluate(new, params).obs, new
 
-    def step(self, key, state: EnvState, actions: jnp.ndarray, params: EnvParams,
-             tables: JointTrigTables | None = None):
-        """One step with one action per joint; does not reset by itself.
+    def reset(self, key, params: EnvParams | None = None, state: EnvState | None = None,
+              tables: JointTrigTables | None = None):
+        """:meth:`reset_env` with :attr:`default_params` when ``params`` is None."""
+        return self.reset_env(key, self.default_params if params is None else params, state, tables)
+
+    def step_env(self, key, state: EnvState, action: jnp.ndarray, params: EnvParams,
+                 tables: JointTrigTables | None = None):
+        """One step with one action per joint ([J] int32 indices into
+        ``params.increments``), without a reset.
 
         Returns:
-          (obs [J], state, reward, terminated, truncated, info) where info has
-          the end-effector ``pos`` and the ``distance`` to the goal. After
-          terminated or truncated, call :meth:`reset` (passing this state for
-          ``continue`` mode), or use :meth:`autostep`. ``key`` is unused (the
-          dynamics are deterministic); it keeps the gymnax signature.
+          (obs, state, reward, terminated, info): info has the end-effector
+          ``pos``, the ``distance`` to the goal and ``truncated`` (the step
+          limit is hit without reaching the goal). ``key`` is unused (the
+          dynamics are deterministic).
         """
         del key
-        new = self.advance(state, actions, params, tables)
+        new = self.advance(state, action, params, tables)
         ev = self.evaluate(new, params)
-        return ev.obs, new, ev.reward, ev.terminated, ev.truncated, _info(ev)
+        return ev.obs, new, ev.reward, ev.terminated, {**_info(ev), "truncated": ev.truncated}
+
+    def step(self, key, state: EnvState, action: jnp.ndarray, params: EnvParams | None = None,
+             tables: JointTrigTables | None = None):
+        """gymnax's step: :meth:`step_env`, and where the episode ended the
+        next one's first observation and state (towards a goal drawn from
+        ``key``; in ``continue`` mode from where this one ended).
+
+        Returns:
+          (obs, state, reward, terminated, truncated, info). ``truncated``
+          is the step limit hit without reaching the goal (never both).
+          info: ``pos``, ``distance``, ``terminated``, ``truncated`` and
+          ``final_observation``, the finished episode's last observation
+          (``obs`` itself where the episode goes on).
+        """
+        params = self.default_params if params is None else params
+        key_step, key_reset = jax.random.split(key)
+        obs_step, stepped, reward, terminated, info = self.step_env(key_step, state, action, params, tables)
+        truncated = info["truncated"]
+        done = terminated | truncated
+        obs_reset, started = self.reset_env(key_reset, params, stepped, tables)
+        new = jax.tree.map(lambda a, b: jnp.where(done, a, b), started, stepped)
+        obs = jnp.where(done, obs_reset, obs_step)
+        info = {**info, "terminated": terminated, "final_observation": obs_step}
+        return obs, new, reward, terminated, truncated, info
+
+    def get_obs(self, state: EnvState, params: EnvParams | None = None, key=None) -> jnp.ndarray:
+        """The observation of ``state``."""
+        return self.evaluate(state, self.default_params if params is None else params).obs
+
+    def observe(self, key, state: EnvState, action, params: EnvParams) -> jnp.ndarray:
+        """gymnax 1.1's observation hook: :meth:`get_obs`."""
+        del key, action
+        return self.get_obs(state, params)
+
+    def is_terminated(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
+        """The goal is reached (with the ``authors`` reward, also the elbow
+        joint >= 0)."""
+        return self.evaluate(state, params).terminated
+
+    def is_terminal(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
+        """gymnax's legacy name of :meth:`is_terminated`."""
+        return self.is_terminated(state, params)
+
+    def is_truncated(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
+        """The step limit is hit without reaching the goal."""
+        return self.evaluate(state, params).truncated
+
+    def discount(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
+        """0.0 where the goal is reached, 1.0 elsewhere."""
+        return jnp.where(self.is_terminated(state, params), 0.0, 1.0)
 
     def autostep(self, state: EnvState, actions: jnp.ndarray, params: EnvParams, reset,
                  goal: jnp.ndarray, tables: JointTrigTables | None = None):
-        """:meth:`step`, or where ``reset`` is True the start of a new
+        """:meth:`step_env`, or where ``reset`` is True the start of a new
         episode towards ``goal`` (the actions are then ignored, and the new
         episode's first observation comes back with no reward, terminated
         and truncated False). The training loop's iteration: a reset is
@@ -311,7 +429,8 @@ class ReachEnv:
         call evaluates one state.
 
         Returns:
-          (obs [J], state, reward, terminated, truncated, info) as :meth:`step`.
+          (obs [J], state, reward, terminated, truncated, info); info has
+          ``pos`` and ``distance``.
         """
         stepped = self.advance(state, actions, params, tables)
         started = self.start(goal, params, state, tables)

@@ -1,4 +1,6 @@
-"""Per-agent observations: the goal reaching index and the joint-angle bin."""
+"""Observations: the per-agent indices the tabular learners see (the goal
+reaching index and the joint-angle bin), and a continuous vector for
+function approximators."""
 
 from __future__ import annotations
 
@@ -8,6 +10,9 @@ from dmarl_jax.core.kinematics import wrap_angle
 from dmarl_jax.core.robots import Robot
 
 ANGLE_MODES = ("relative", "absolute")
+#: ``indices``: [J] int32 per-agent states (the paper's); ``continuous``:
+#: :func:`continuous`'s float32 vector.
+KINDS = ("indices", "continuous")
 N_GOAL_INDICES = 27  # sign of the Cartesian error on x, y, z: 3 x 3 x 3
 
 
@@ -88,3 +93,43 @@ def observe(robot: Robot, q, pos, goal, dead_zone, n_bins, angle_mode: str) -> j
 def n_states(n_bins) -> int:
     """Number of states of one agent's table (the largest agent's)."""
     return N_GOAL_INDICES * max_bins(n_bins)
+
+
+def reach_scale(robot: Robot) -> jnp.ndarray:
+    """The traced twin of :func:`dmarl_jax.core.robots.reach_bound`: the sum
+    of every link's |a| and |d| plus each prismatic joint's largest travel,
+    at least 1e-6 (positions are divided by it)."""
+    travel = jnp.maximum(jnp.abs(robot.lower), jnp.abs(robot.upper))
+    reach = jnp.sum(jnp.abs(robot.a) + jnp.abs(robot.d)) + jnp.sum(jnp.where(robot.prismatic, travel, 0.0))
+    return jnp.maximum(reach, 1e-6)
+
+
+def n_features(n_joints: int) -> int:
+    """Length of :func:`continuous`'s vector: 2 per joint and 3 x 3."""
+    return 2 * n_joints + 9
+
+
+def continuous(robot: Robot, q, pos, goal) -> jnp.ndarray:
+    """The observation for function approximators, float32 [2 J + 9].
+
+    Per joint two entries: cos q_i and sin q_i for a revolute joint; for a
+    prismatic one its travel mapped to [-1, 1] over its limits, and 0.
+    Then the tool position, the goal position and goal - tool, each [3] and
+    divided by the robot's reach (:func:`reach_scale`), clipped to [-1, 1]
+    (the difference to [-2, 2]), so every entry lies in the space's bounds
+    (:func:`continuous_bounds`) whatever the goal distribution.
+    """
+    span = jnp.maximum(robot.upper - robot.lower, 1e-12)
+    travel = 2.0 * (q - robot.lower) / span - 1.0
+    first = jnp.where(robot.prismatic, jnp.clip(travel, -1.0, 1.0), jnp.cos(q))
+    second = jnp.where(robot.prismatic, 0.0, jnp.sin(q))
+    joints = jnp.stack([first, second], axis=-1).reshape(*q.shape[:-1], -1)
+    scale = reach_scale(robot)
+    tool, target = jnp.clip(pos / scale, -1.0, 1.0), jnp.clip(goal / scale, -1.0, 1.0)
+    return jnp.concatenate([joints, tool, target, target - tool], axis=-1).astype(jnp.float32)
+
+
+def continuous_bounds(n_joints: int) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(low, high), float32 [2 J + 9] each, of :func:`continuous`."""
+    high = jnp.concatenate([jnp.ones(2 * n_joints + 6), jnp.full(3, 2.0)]).astype(jnp.float32)
+    return -high, high

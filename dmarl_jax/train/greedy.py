@@ -80,7 +80,7 @@ def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
             st, obs, _, _, path = c
             words = jax.random.bits(jax.random.fold_in(key, st.t), (W,), jnp.uint32)
             act = greedy_actions(spec, q_tables, obs, words, tie_break)
-            obs, st, _, reached, _, info = env.step(None, st, act, params, tables)
+            obs, st, _, reached, info = env.step_env(None, st, act, params, tables)
             if record:
                 path = path.at[st.t].set(st.q)
             return st, obs, info["distance"], reached, path

@@ -67,6 +67,7 @@ ROWS = {
     "env.goal_phi_high": (1.0, {"params.env.goal_phi_high"}, "planar"),
     "env.first_quadrant": (True, {"spec.env.first_quadrant"}, "planar"),
     "env.goal_z": (1.5, {"params.env.goal_z"}, "planar"),
+    "observation.kind": ("continuous", {"spec.env.observation"}, "planar"),
     "observation.joint_bins": (3, {"spec.env.n_bins"}, "planar"),
     "observation.angle": ("relative", {"spec.env.angle_mode"}, "planar"),
     "observation.dead_zone": (0.1, {"params.env.dead_zone"}, "planar"),
@@ -127,8 +128,10 @@ ROWS = {
 
 def leaves(cfg) -> dict:
     """Every field of the config's TrainSpec and every leaf of its Params,
-    by path."""
-    spec, params = C.train_spec(cfg), C.params(cfg)
+    by path (the env spec of a continuous observation, which train_spec
+    refuses, from env_spec)."""
+    tabular = {**cfg, "observation": {**cfg["observation"], "kind": "indices"}}
+    spec, params = dataclasses.replace(C.train_spec(tabular), env=C.env_spec(cfg)), C.params(cfg)
     out = {}
     for f in dataclasses.fields(spec):
         value = getattr(spec, f.name)

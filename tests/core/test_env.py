@@ -18,6 +18,13 @@ def env_of(cfg):
     return ReachEnv(spec.env), p.env, spec
 
 
+def plain_step(env, st, act, p):
+    """step_env as (obs, state, reward, terminated, truncated, info): a step
+    without the automatic reset."""
+    obs, new, r, term, info = env.step_env(None, st, act, p)
+    return obs, new, r, term, info["truncated"], {"pos": info["pos"], "distance": info["distance"]}
+
+
 def test_reset_draws_a_goal_and_starts_at_home():
     env, p, _ = env_of(tiny())
     obs, st = env.reset(jax.random.key(0), p)
@@ -41,7 +48,7 @@ def test_step_moves_each_joint_by_its_increment_and_rewards_eq5():
     env, p, _ = env_of(tiny())
     st = EnvState(q=jnp.zeros(3), goal=jnp.asarray([0.0, 20.0, 0.0]), t=jnp.int32(0))
     # increments (-2, -1, 0, 1, 2) x step 0.15: actions 4, 0, 2 -> +0.3, -0.3, 0.
-    obs, new, r, term, trunc, info = env.step(None, st, jnp.asarray([4, 0, 2]), p)
+    obs, new, r, term, trunc, info = plain_step(env, st, jnp.asarray([4, 0, 2]), p)
     np.testing.assert_allclose(np.asarray(new.q), [0.3, -0.3, 0.0], atol=1e-7)
     assert int(new.t) == 1 and not bool(term) and not bool(trunc)
     d = float(info["distance"])
@@ -52,12 +59,12 @@ def test_step_moves_each_joint_by_its_increment_and_rewards_eq5():
 def test_step_terminates_at_the_goal_and_truncates_at_the_limit():
     env, p, _ = env_of(tiny(env={"tolerance": 100.0}))
     st = EnvState(q=jnp.zeros(3), goal=jnp.asarray([0.0, 20.0, 0.0]), t=jnp.int32(0))
-    _, _, r, term, trunc, info = env.step(None, st, jnp.asarray([2, 2, 2]), p)
+    _, _, r, term, trunc, info = plain_step(env, st, jnp.asarray([2, 2, 2]), p)
     assert bool(term) and not bool(trunc)
     assert float(r) == pytest.approx(float(rewards.goal_reward(info["distance"], p.reward)), rel=1e-6)
     env, p, _ = env_of(tiny(env={"tolerance": 1e-3, "max_steps": 3}))
     st = st._replace(t=jnp.int32(2))
-    _, new, _, term, trunc, _ = env.step(None, st, jnp.asarray([2, 2, 2]), p)
+    _, new, _, term, trunc, _ = plain_step(env, st, jnp.asarray([2, 2, 2]), p)
     assert int(new.t) == 3 and bool(trunc) and not bool(term)
 
 
@@ -71,7 +78,7 @@ def test_autostep_resets_where_asked_and_steps_elsewhere():
     np.testing.assert_array_equal(np.asarray(new.goal), np.asarray(goal))
     assert int(new.t) == 0 and float(r) == 0.0 and not bool(term) and not bool(trunc)
     np.testing.assert_array_equal(np.asarray(obs), np.asarray(env.evaluate(env.start(goal, p), p).obs))
-    stepped = env.step(None, st, act, p)
+    stepped = plain_step(env, st, act, p)
     got = env.autostep(st, act, p, jnp.bool_(False), goal)
     for a, b in zip(jax.tree.leaves(stepped), jax.tree.leaves(got)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
@@ -112,7 +119,7 @@ def test_the_loop_is_reset_and_step_rolled_forward(over):
     n_runs = log[0][0].shape[-1]
     start = jax.jit(jax.vmap(lambda g, last: env.start(g, p.env, last), in_axes=(0, 0)))
     evaluate = jax.jit(jax.vmap(lambda s: env.evaluate(s, p.env)))
-    step = jax.jit(jax.vmap(lambda s, a: env.step(None, s, a, p.env)))
+    step = jax.jit(jax.vmap(lambda s, a: plain_step(env, s, a, p.env)))
     ep = np.zeros(n_runs, int)
     state = None
     ret = np.zeros(n_runs, np.float32)

@@ -1,0 +1,56 @@
+"""``dmarl_jax.make``: an environment and its params from a config, in the
+manner of ``gymnax.make``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dmarl_jax import config as C
+from dmarl_jax.core.env import EnvParams, ReachEnv
+
+
+def config_of(name_or_path, **overrides) -> dict:
+    """The validated config ``make`` builds from: a shipped config's name or
+    a TOML file, with ``overrides`` given per section (``env={"tolerance":
+    0.5}``) or as dotted keys (``**{"env.tolerance": 0.5}``).
+
+    Raises:
+      ConfigError: an unknown config, section or key, or a value out of its
+        range (the message names it).
+    """
+    cfg = C.load(name_or_path)
+    flat = {}
+    for key, value in overrides.items():
+        if "." in key:
+            flat[key] = value
+        elif isinstance(value, dict):
+            flat.update({f"{key}.{k}": v for k, v in value.items()})
+        else:
+            raise C.ConfigError(f"make: override {key}={value!r} is neither a section given as a dict "
+                                f"(env={{'tolerance': 0.5}}) nor a dotted key (**{{'env.tolerance': 0.5}})")
+    return C.with_overrides(cfg, flat, source="make") if flat else cfg
+
+
+def make(name_or_path, **overrides) -> tuple[ReachEnv, EnvParams]:
+    """(env, env_params) of a config, as ``gymnax.make`` returns them.
+
+    Args:
+      name_or_path: a shipped config's name (``"paper_planar"``; the names:
+        ``dmarl_jax.config.shipped()``) or a TOML file.
+      **overrides: config values, per section or as dotted keys
+        (:func:`config_of`); ``observation={"kind": "continuous"}`` gives
+        the vector observation for function approximators.
+
+    Returns:
+      The :class:`~dmarl_jax.core.env.ReachEnv` (its ``default_params`` are
+      ``env_params``, its ``name`` the config's) and its params.
+
+    Example::
+
+      env, env_params = dmarl_jax.make("paper_planar", observation={"kind": "continuous"})
+      obs, state = env.reset(jax.random.key(0), env_params)
+    """
+    cfg = config_of(name_or_path, **overrides)
+    params = C.params(cfg).env
+    name = Path(str(name_or_path)).stem if str(name_or_path).endswith(".toml") else str(name_or_path)
+    return ReachEnv(C.env_spec(cfg), params, name=name), params
