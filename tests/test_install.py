@@ -118,7 +118,7 @@ def test_git_revision_of_this_checkout():
 
 def test_console_scripts_are_the_commands(monkeypatch, capsys):
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
-    assert set(scripts) == {"dmarl-sweep", "dmarl-control", "dmarl-plots"}
+    assert set(scripts) == {"dmarl-sweep", "dmarl-control", "dmarl-plots", "dmarl-export"}
     for name, target in scripts.items():
         module, function = target.split(":")
         assert module == f"dmarl_jax.{name.removeprefix('dmarl-')}"
@@ -221,7 +221,7 @@ def test_wheel_installs_and_runs_from_any_folder(tmp_path):
 
     listed = run([venv / "bin" / "dmarl-sweep", "--list-configs"], cwd=project)
     assert [line.split()[0] for line in listed.stdout.splitlines()] == C.shipped()
-    for script in ("dmarl-control", "dmarl-plots"):
+    for script in ("dmarl-control", "dmarl-plots", "dmarl-export"):
         assert "usage:" in run([venv / "bin" / script, "--help"], cwd=project).stdout
     loads = run([python, "-c", "from dmarl_jax import config; print(config.load('paper_scara')['robot']['name'])"],
                 cwd=project)
