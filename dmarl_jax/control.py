@@ -249,13 +249,13 @@ def _run(args) -> int:
                          f"min {rate.min():.1%}, max {rate.max():.1%}")
         print(f"success of all {tables.shape[0]} restarts' greedy policies on these goals: " + "; ".join(parts))
     if args.gif:
-        from dmarl_jax.report import figures  # noqa: PLC0415 (matplotlib only when animating)
+        from dmarl_jax.report import animation  # noqa: PLC0415 (matplotlib only when animating)
 
         gif_goals = ctl.sample_goals(ctrl.cfg, k_gif, args.gif_goals)
         run = ctrl.follow(gif_goals, tie_break=args.tie_break, key=k_ties, record=True)
 
         def draw(tmp):
-            figures.animate_arm(params.robot, run.path, gif_goals, tmp, tolerance=float(params.tolerance),
+            animation.animate_arm(params.robot, run.path, gif_goals, tmp, tolerance=float(params.tolerance),
                                 max_frames=args.gif_frames,
                                 title=f"{ctrl.cfg['experiment']['name']}: greedy controller")
 

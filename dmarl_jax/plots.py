@@ -75,11 +75,11 @@ def _run(args) -> int:
         print(f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})",
               file=sys.stderr)
         return 2
-    from dmarl_jax.report import figures  # noqa: PLC0415 (matplotlib only once there is something to draw)
+    from dmarl_jax.report import writers  # noqa: PLC0415 (matplotlib only once there is something to draw)
 
     try:
         for res in experiments:
-            for path in figures.write_experiment_figures(out, res, dpi=args.dpi):
+            for path in writers.write_experiment_figures(out, res, dpi=args.dpi):
                 print(path)
     except OSError as err:
         # A failed rename names the temporary file first and the figure second.

@@ -126,9 +126,9 @@ def _report() -> session.Report:
     from dmarl_jax.report import tables  # noqa: PLC0415
 
     def figures(folder, res):
-        from dmarl_jax.report import figures as fig  # noqa: PLC0415
+        from dmarl_jax.report import writers  # noqa: PLC0415
 
-        return fig.write_experiment_figures(folder, res)
+        return writers.write_experiment_figures(folder, res)
 
     return session.Report(rows=tables.summary_rows, figures=figures)
 

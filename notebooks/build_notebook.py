@@ -52,9 +52,10 @@ numbers do:
 6. conclusions, written from the numbers computed above.
 
 Everything runs through `dmarl_jax` (the protocol configs of the main job,
-`engine.execute.run_experiment`, `report.metrics`, `report.figures`). The full notebook takes one to
-two minutes on a 2-core CPU; `DMARL_NOTEBOOK_QUICK=1` shrinks it to a smoke
-test (4 restarts x 20 episodes), whose numbers mean nothing.
+`engine.execute.run_experiment`, `report.metrics`, `report.curves`,
+`report.sweeps`). The full notebook takes one to two minutes on a 2-core
+CPU; `DMARL_NOTEBOOK_QUICK=1` shrinks it to a smoke test (4 restarts x 20
+episodes), whose numbers mean nothing.
 """)
 
 code(r"""
@@ -70,7 +71,9 @@ from IPython.display import Markdown, display
 from dmarl_jax import config as C, train
 from dmarl_jax.core import rewards
 from dmarl_jax.engine import execute, plan
-from dmarl_jax.report import figures as plots, metrics
+from dmarl_jax.report import metrics
+from dmarl_jax.report.curves import compare_learning_curves, convergence_by_value
+from dmarl_jax.report.sweeps import sweep_heatmap, sweep_matrix
 from dmarl_jax.sweep import builtin_config_path
 
 QUICK = os.environ.get("DMARL_NOTEBOOK_QUICK", "") not in ("", "0")
@@ -217,14 +220,14 @@ for col, (robot, res) in enumerate(sweep.items()):
     betas = list(dict.fromkeys(ov["reward.step_beta"] for ov in res.overrides))
     for k, b in enumerate(betas):
         idx = [i for i, ov in enumerate(res.overrides) if ov["reward.step_beta"] == b]
-        plots.convergence_by_value(axes[0, col], [res.overrides[i]["reward.n"] for i in idx],
-                                   [stats[robot][i] for i in idx], label=f"eq. (5) beta {b:g}",
-                                   offset=0.08 * (k - 1))
+        convergence_by_value(axes[0, col], [res.overrides[i]["reward.n"] for i in idx],
+                             [stats[robot][i] for i in idx], label=f"eq. (5) beta {b:g}",
+                             offset=0.08 * (k - 1))
     axes[0, col].set(xlabel="n", title=f"{robot}: mean over converged runs (labels: fraction converged)")
     axes[0, col].legend(fontsize="small")
-    vals, xs, ys = plots.sweep_matrix(stats[robot], res.overrides, "reward.n", "reward.step_beta")
-    plots.sweep_heatmap(axes[1, col], vals, xs, ys, xlabel="n", ylabel="eq. (5) beta",
-                        label=f"censored mean (never = {EPISODES})", title=f"{robot}: censored mean episodes to convergence")
+    vals, xs, ys = sweep_matrix(stats[robot], res.overrides, "reward.n", "reward.step_beta")
+    sweep_heatmap(axes[1, col], vals, xs, ys, xlabel="n", ylabel="eq. (5) beta",
+                  label=f"censored mean (never = {EPISODES})", title=f"{robot}: censored mean episodes to convergence")
 plt.show()
 """)
 
@@ -240,8 +243,8 @@ fig, axes = plt.subplots(1, 2, figsize=(14, 4.5), layout="constrained")
 for ax, (robot, res) in zip(axes, sweep.items()):
     curves = {f"n = {ov['reward.n']:g}": res.arrays["steps"][i] for i, ov in enumerate(res.overrides)
               if ov["reward.step_beta"] == PROTOCOL_STEP_BETA[robot]}
-    plots.compare_learning_curves(ax, curves, max_steps=base[robot]["env"]["max_steps"], band=len(curves) <= 4,
-                                  title=f"{robot}, eq. (5) beta {PROTOCOL_STEP_BETA[robot]:g}")
+    compare_learning_curves(ax, curves, max_steps=base[robot]["env"]["max_steps"], band=len(curves) <= 4,
+                            title=f"{robot}, eq. (5) beta {PROTOCOL_STEP_BETA[robot]:g}")
 plt.show()
 last = max(1, EPISODES // 5)
 for robot, res in sweep.items():
@@ -331,8 +334,8 @@ for robot, cfg in kinds_cfg.items():
 
 fig, axes = plt.subplots(1, 2, figsize=(14, 4.5), layout="constrained")
 for ax, (robot, res) in zip(axes, kinds.items()):
-    plots.compare_learning_curves(ax, {kind_label(ov): res.arrays["steps"][i] for i, ov in enumerate(res.overrides)},
-                                  max_steps=base[robot]["env"]["max_steps"], title=f"{robot}: reward kinds")
+    compare_learning_curves(ax, {kind_label(ov): res.arrays["steps"][i] for i, ov in enumerate(res.overrides)},
+                            max_steps=base[robot]["env"]["max_steps"], title=f"{robot}: reward kinds")
 plt.show()
 """)
 

@@ -1,2 +1,13 @@
 """Reporting: episodes to convergence and its statistics (:mod:`.metrics`),
-tables (:mod:`.tables`), and one set of figures (:mod:`.figures`)."""
+tables (:mod:`.tables`), and figures: learning curves and histograms
+(:mod:`.curves`), the arm and its traces (:mod:`.arms`), a sweep's heatmaps
+and curves (:mod:`.sweeps`), the arm's animation (:mod:`.animation`), and
+the PNGs of a results folder (:mod:`.writers`); every episode as one long
+table (:mod:`.episodes`)."""
+
+import logging
+
+# matplotlib logs (the font cache it builds on its first import in a fresh
+# environment, fonts it cannot find) to stderr, and a --quiet sweep must write
+# nothing there. Here, before any module of the package imports matplotlib.
+logging.getLogger("matplotlib").setLevel(logging.ERROR)

@@ -1,4 +1,7 @@
-"""Episodes to convergence under named definitions, and their statistics.
+"""Episodes to convergence under named definitions, and their statistics:
+per setting (:func:`summarize`), the best restart (:func:`best_run`), a
+learning curve's mean and CI (:func:`mean_ci`), and the zigzag of a path
+near its goal (:func:`path_ratio`, :func:`sign_flips`).
 
 The paper does not define "the point at which convergence is achieved", and
 the number depends on the definition (docs/convergence.md), so several are
@@ -11,7 +14,8 @@ step limit) is never converged under any of them.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -183,6 +187,35 @@ def summarize(success, steps, definition: str = DEFAULT_DEFINITION, last: int = 
         "final_success_rate": float(tail_s.mean()),
         "final_steps": final_steps,
     }
+
+
+def best_run(success, steps, definition: str = DEFAULT_DEFINITION) -> int:
+    """The paper's "best case": the restart that converged first under
+    ``definition`` (ties: the lowest index); when none converged, the one
+    with the highest success rate.
+
+    Args:
+      success, steps: [R, K].
+    """
+    e = episodes_to_convergence(success, steps, definition)
+    if np.any(e >= 0):
+        return int(np.argmin(np.where(e >= 0, e, np.iinfo(np.int64).max)))
+    return int(np.argmax(np.asarray(success, float).mean(axis=-1)))
+
+
+def mean_ci(x: np.ndarray, level_z: float = 1.96):
+    """Pointwise mean of x [R, K] over axis 0 and its normal-approximation
+    95% CI, mean +- z s / sqrt(R) (zero width for R = 1).
+
+    Returns:
+      (mean, low, high), each [K].
+    """
+    x = np.asarray(x, np.float64)
+    m = x.mean(axis=0)
+    if x.shape[0] < 2:
+        return m, m, m
+    half = level_z * x.std(axis=0, ddof=1) / math.sqrt(x.shape[0])
+    return m, m - half, m + half
 
 
 # -- the zigzag near the goal (paper Sec. 5.1) ------------------------------------

@@ -37,9 +37,18 @@ def fmt(x, digits=1) -> str:
     return f"{x:.{digits}f}" if isinstance(x, float) else str(x)
 
 
-def value_text(v) -> str:
-    """A swept value for a table or label."""
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
+def value_text(v, digits: int = 4) -> str:
+    """A swept value for a table, a label or a tick: a float to ``digits``
+    significant digits, a tuple (a list value as a heatmap's axis holds it)
+    as ``[a, b]`` of such values, None (a setting without the key) blank,
+    anything else as ``str``."""
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    if isinstance(v, tuple):
+        return "[" + ", ".join(value_text(x, digits) for x in v) + "]"
+    return str(v)
 
 
 def summary_rows(res: ExperimentResult) -> list[dict]:

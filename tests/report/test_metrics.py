@@ -153,3 +153,27 @@ def test_summarize_nothing_converged():
     assert s["final_success_rate"] == pytest.approx(2 / 30) and s["final_steps"] == 25.0
     # No success among the last episodes: final_steps is NaN.
     assert np.isnan(M.summarize(np.zeros((2, K), bool), np.full((2, K), 400))["final_steps"])
+
+
+def test_best_run_is_the_first_to_converge():
+    success = np.array([[0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+                        [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+                        [0] * 12], bool)
+    steps = np.where(success, 10, 100)
+    assert M.best_run(success, steps) == 1
+    # Nobody converged: the highest success rate.
+    none = np.zeros((3, 12), bool)
+    none[2, :4] = True
+    assert M.best_run(none, steps) == 2
+
+
+def test_mean_ci_of_restarts_and_of_one_restart():
+    x = np.array([[1.0, 10.0], [3.0, 10.0], [5.0, 10.0], [7.0, 10.0]])
+    m, lo, hi = M.mean_ci(x)
+    # Column 0: mean 4, sample sd sqrt(20 / 3), half width 1.96 sd / 2; column 1: no spread.
+    half = 1.96 * np.sqrt(20 / 3) / 2
+    np.testing.assert_allclose(m, [4.0, 10.0])
+    np.testing.assert_allclose(lo, [4.0 - half, 10.0])
+    np.testing.assert_allclose(hi, [4.0 + half, 10.0])
+    m, lo, hi = M.mean_ci(x[:1])
+    assert (m == lo).all() and (m == hi).all() and m.tolist() == [1.0, 10.0]

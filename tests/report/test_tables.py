@@ -64,6 +64,14 @@ def test_summary_rows_and_tables_print():
     assert tables.fmt(float("nan")) == "-" and tables.fmt(1.25) == "1.2" and tables.value_text(0.123456) == "0.1235"
 
 
+def test_value_text_of_every_kind_of_swept_value():
+    # Floats to 4 significant digits in tables and labels, to 6 on a heatmap's ticks.
+    assert tables.value_text(0.123456789) == "0.1235" and tables.value_text(0.123456789, 6) == "0.123457"
+    assert tables.value_text(1e-5) == "1e-05" and tables.value_text(2.0) == "2"
+    # A list value as a heatmap's axis holds it (a tuple), and a setting without the key.
+    assert tables.value_text((0.5, 1.0, 2)) == "[0.5, 1, 2]" and tables.value_text(None) == ""
+
+
 def curve(pattern):
     return np.array([c == "1" for c in pattern])
 
