@@ -9,7 +9,7 @@ import dmarl_jax
 
 ROOT = Path(dmarl_jax.__file__).parent
 #: Lowest first; the command lines (top-level modules) sit above everything.
-LAYERS = ("core", "agents", "train", "config", "interop", "engine", "report", "cli_common")
+LAYERS = ("core", "agents", "train", "config", "interop", "engine", "report", "cli_common", "baselines")
 CLI = ("sweep", "control", "plots", "export")
 
 

@@ -2,10 +2,10 @@
 and final_observation, the spaces, the continuous observation against NumPy,
 and gymnax's own LogWrapper and FlattenObservationWrapper driving 64 envs."""
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 from gymnax.environments import spaces as gx_spaces
 from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper
 
@@ -55,7 +55,7 @@ def test_step_resets_at_the_step_limit_and_hands_back_the_final_observation():
     act = jnp.asarray([4, 4, 4])
     key = jax.random.key(7)
     obs, new, r, term, trunc, info = env.step(key, st, act)
-    obs_raw, stepped, r_raw, term_raw, raw_info = env.step_env(None, st, act, p)
+    obs_raw, _stepped, r_raw, _term_raw, _raw_info = env.step_env(None, st, act, p)
     assert bool(trunc) and not bool(term) and bool(info["truncated"])
     np.testing.assert_array_equal(np.asarray(info["final_observation"]), np.asarray(obs_raw))
     assert float(r) == float(r_raw)

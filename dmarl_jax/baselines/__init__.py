@@ -1,0 +1,1 @@
+"""Baselines the per-joint tabular learners are compared with (the ``baselines`` extra)."""
