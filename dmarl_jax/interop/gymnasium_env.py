@@ -48,6 +48,7 @@ from gymnasium.vector.utils import batch_space
 
 from dmarl_jax import config as C
 from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState, ReachEnv
+from dmarl_jax.interop import render
 from dmarl_jax.interop.make import make
 
 __all__ = ["ReachGymEnv", "ReachVectorEnv", "env_id", "gymnasium_space", "register_envs"]
@@ -288,7 +289,7 @@ class ReachGymEnv(gymnasium.Env):
             return None
         if self._state is None:
             raise RuntimeError("call reset before render")
-        return _draw(self.env_params.robot, np.asarray(self._state.q), np.asarray(self._state.goal),
+        return render.arm_image(self.env_params.robot, np.asarray(self._state.q), np.asarray(self._state.goal),
                      float(self.env_params.tolerance), self.gymnax_env.name)
 
 
@@ -414,44 +415,6 @@ class ReachVectorEnv(VectorEnv):
             keep = mask.reshape(mask.shape + (1,) * (value.ndim - 1))
             out[key], out[f"_{key}"] = np.where(keep, value, np.zeros_like(value)), mask.copy()
         return out
-
-
-def _draw(robot, q: np.ndarray, goal: np.ndarray, tolerance: float, title: str) -> np.ndarray:
-    """[H, W, 3] uint8: the arm and the goal from above (x, y), and from the
-    side (x, z) for a non-planar arm."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from dmarl_jax.core.kinematics import link_transforms
-    from dmarl_jax.core.robots import reach_bound
-
-    origins = np.asarray(link_transforms(robot, jnp.asarray(q, jnp.float32)))[:, :3, 3]
-    pts = np.concatenate([np.zeros((1, 3)), origins], axis=0)
-    planar = bool(np.all(np.asarray(robot.alpha) == 0) and not np.any(np.asarray(robot.prismatic)))
-    views = [(0, 1, "x", "y")] if planar else [(0, 1, "x", "y"), (0, 2, "x", "z")]
-    fig = Figure(figsize=(3.2 * len(views), 3.2), dpi=80, layout="constrained")
-    FigureCanvasAgg(fig)
-    reach = 1.1 * max(reach_bound(robot), 1e-6)
-    for n, (i, j, xi, xj) in enumerate(views):
-        ax = fig.add_subplot(1, len(views), n + 1)
-        ax.plot(pts[:, i], pts[:, j], "-o", color="black", lw=2, ms=3)
-        ax.plot([goal[i]], [goal[j]], "*", color="tab:red", ms=12)
-        if n == 0:
-            ax.add_patch(_circle((goal[i], goal[j]), tolerance))
-        ax.set_xlim(-reach, reach)
-        ax.set_ylim(-reach, reach)
-        ax.set_aspect("equal")
-        ax.set_xlabel(xi)
-        ax.set_ylabel(xj)
-    fig.suptitle(title)
-    fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-
-
-def _circle(center, radius):
-    from matplotlib.patches import Circle
-
-    return Circle(center, radius, fill=False, color="tab:red", lw=1)
 
 
 register_envs()
