@@ -281,3 +281,20 @@ def test_the_vector_env_takes_goals_and_checks_its_actions():
         venv.step(np.zeros((B + 1, 3), np.int64))
     with pytest.raises(ValueError, match="list of 3 seeds"):
         venv.reset(seed=[1, 2])
+
+
+def test_render_draws_the_arm_from_above_and_a_3d_arm_from_the_side_too():
+    from dmarl_jax.interop.gymnasium_env import ReachGymEnv
+
+    images = {}
+    for name in ("paper_planar", "puma560"):
+        env = ReachGymEnv(name, render_mode="rgb_array")
+        with pytest.raises(RuntimeError, match="reset"):
+            env.render()
+        env.reset(seed=0)
+        img = env.render()
+        assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+        assert len(np.unique(img.reshape(-1, 3), axis=0)) > 10  # not a blank canvas
+        images[name] = img
+    assert images["puma560"].shape[1] > 1.5 * images["paper_planar"].shape[1]  # two views side by side
+    assert ReachGymEnv("paper_planar").render() is None
