@@ -29,20 +29,15 @@ if __name__ == "__main__":  # Ctrl-C while the imports below load JAX: one line,
     for _sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(_sig, _interrupted_early)
 
-import os  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from dmarl_jax import config as C  # noqa: E402
 from dmarl_jax.cli_common import OneLineParser, int_in, positive_float  # noqa: E402
-from dmarl_jax.engine import execute, folder, plan as plan_mod, session, sharding, store  # noqa: E402
-from dmarl_jax.engine.session import DEFAULT_CONFIGS, builtin_config_path  # noqa: E402
+from dmarl_jax.engine import execute, final, folder, interrupts, session, sharding, shards  # noqa: E402
+from dmarl_jax.engine.session import DEFAULT_CONFIGS, MAX_AUTO_CPU_DEVICES, builtin_config_path  # noqa: E402
+from dmarl_jax.report import tables  # noqa: E402
 
 __all__ = ["DEFAULT_CONFIGS", "builtin_config_path", "main", "parse_args"]
-#: Virtual CPU devices on a CPU-only machine when --devices is not given:
-#: one per core, at most 8. XLA runs a CPU device's program mostly on one
-#: thread, so one device leaves the other cores idle; on the 2-core machine
-#: two devices ran sweeps 1.6 to 1.9 times faster (docs/sweeps.md, Devices).
-MAX_AUTO_CPU_DEVICES = 8
 
 
 def parse_args(argv):
@@ -106,50 +101,22 @@ def parse_args(argv):
 
 
 def _options(args) -> session.Options:
-    return session.Options(configs=tuple(args.config or ()), sets=tuple(args.set), out=args.out,
-                           resume=args.resume, devices=args.devices, chunk_runs=args.chunk_runs,
-                           memory_gb=args.memory_gb, max_hours=args.max_hours, force=args.force,
-                           shard=args.shard)
+    return session.Options(
+        configs=tuple(args.config or ()), sets=tuple(args.set), out=args.out, resume=args.resume, devices=args.devices,
+        chunk_runs=args.chunk_runs, memory_gb=args.memory_gb, max_hours=args.max_hours, force=args.force,
+        shard=args.shard, distributed=args.distributed, coordinator=args.coordinator,
+        num_processes=args.num_processes, process_id=args.process_id, timeout=args.timeout)
 
 
-def _progress(quiet: bool):
-    if quiet:
-        return None
-    from tqdm import tqdm  # noqa: PLC0415
+def _figures(plots, res):
+    """An experiment's figures in ``plots`` (matplotlib loaded only to draw)."""
+    from dmarl_jax.report import writers  # noqa: PLC0415
 
-    return lambda total: tqdm(total=total, unit="chunk", desc="sweep", file=sys.stderr, dynamic_ncols=True,
-                              smoothing=0.1)
+    return writers.write_experiment_figures(plots, res)
 
 
-def _report() -> session.Report:
-    """The final files' rows and figures (matplotlib loaded only to draw)."""
-    from dmarl_jax.report import tables  # noqa: PLC0415
-
-    def figures(folder, res):
-        from dmarl_jax.report import writers  # noqa: PLC0415
-
-        return writers.write_experiment_figures(folder, res)
-
-    return session.Report(rows=tables.summary_rows, figures=figures)
-
-
-def _environment(p: plan_mod.Plan) -> dict:
-    import jax  # noqa: PLC0415
-
-    env = store.environment_info()
-    env["devices_used"] = [str(d) for d in jax.devices()[:p.n_devices]]
-    env["process_count"] = jax.process_count()
-    env["xla_flags"] = os.environ.get("XLA_FLAGS", "")
-    return env
-
-
-#: The signals that asked the running sweep to stop (empty: none yet).
-_SIGNALLED: list = []
-
-
-def _on_signal(signum, frame):
-    _SIGNALLED.append(signum)
-    raise KeyboardInterrupt
+#: The final files' rows and figures.
+_REPORT = final.Report(rows=tables.summary_rows, figures=_figures)
 
 
 def _error(message: str) -> int:
@@ -163,82 +130,39 @@ def main(argv=None) -> int:
     if args.list_configs:
         print("\n".join(C.shipped_listing()))
         return 0
-    # Ctrl-C and SIGTERM interrupt at any moment, even where the parent
-    # process asked to ignore them (a job started in the background).
-    _SIGNALLED.clear()
-    handlers = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            handlers[sig] = signal.signal(sig, _on_signal)
-        except ValueError:  # not the main thread
-            pass
     where: dict = {}
-    try:
-        return _main(args, argv, where)
-    except KeyboardInterrupt:
-        out = where.get("out")
-        hint = (f"the finished chunks are saved; continue with: python -m dmarl_jax.sweep --resume {out}"
-                if out is not None and (out / "manifest.json").exists() else "nothing was written")
-        print(f"\ninterrupted; {hint}", file=sys.stderr)
-        return 143 if signal.SIGTERM in _SIGNALLED else 130
-    finally:
-        for sig, handler in handlers.items():
-            signal.signal(sig, handler)
+    with interrupts.Interrupts() as caught:
+        try:
+            return _main(args, argv, where, caught.stop)
+        except KeyboardInterrupt:
+            print(f"\ninterrupted; {session.interrupted(where.get('out'))}", file=sys.stderr)
+            return caught.exit_code
 
 
-def _main(args, argv, where: dict) -> int:
+def _main(args, argv, where: dict, stop) -> int:
     """main's work; ``where["out"]`` is the results folder once it is known."""
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     command = ["python", "-m", "dmarl_jax.sweep", *argv]
     if args.merge:
         where["out"] = Path(args.out)
         return _merge(where["out"], args.merge, command, log)
-    # Before anything starts JAX's backends: virtual CPU devices, one per
-    # core (a no-op on accelerators and when XLA_FLAGS already chose); never
-    # more than the cores, so that --devices beyond them is refused below.
-    cores = os.cpu_count() or 1
-    sharding.configure_cpu_devices(min(args.devices or MAX_AUTO_CPU_DEVICES, cores))
-    if args.distributed:
-        try:
-            settings = sharding.distributed_settings(args.coordinator, args.num_processes, args.process_id)
-            sharding.initialize_distributed(settings, args.timeout)
-        except sharding.DistributedError as err:
-            return _error(str(err))
-    import jax  # noqa: PLC0415
-
-    # Process 0 is the only one that writes the results folder; every
-    # process checks the configs and the plan, and none starts while another
-    # has refused the run.
-    writer = jax.process_index() == 0
-    error = None
-    devices = jax.devices()
     try:
-        prep = session.prepare(_options(args), len(devices), devices[0].platform, writer, log)
-    except (C.ConfigError, plan_mod.PlanError, folder.FolderError, store.ResultsError) as err:
-        error = str(err)
-    except OSError as err:
-        error = f"{err.filename or args.resume or args.out}: {err.strerror or err}"
-    if not sharding.agree(error is None):
-        return _error(error or "another process refused the run (its message says why)")
-    where["out"] = prep.out
+        prep = session.prepare_all(_options(args), log)
+    except session.SessionError as err:
+        return _error(str(err))
+    where["out"] = out = prep.out
     if isinstance(prep, session.MergeRepair):
-        return _merge(prep.out, prep.shards, command, log, repair=True)
-    if not writer:
-        execute.execute(prep.plan, store.FolderStore(prep.out), writer=False)
+        return _merge(out, prep.shards, command, log, repair=True)
+    if not prep.writer:
+        session.take_part(prep)
         return 0
-    out = prep.out
     try:
-        results, was_complete = session.run(prep, command, _environment(prep.plan), _report(),
-                                            _progress(args.quiet), log, stop=lambda: bool(_SIGNALLED))
+        progress = None if args.quiet else execute.progress_bar
+        results, was_complete = session.run(prep, command, _REPORT, progress, log, stop=stop)
     except folder.FolderError as err:
         return _error(str(err))
     except OSError as err:
-        saved = (out / "manifest.json").exists()
-        then = (f"the chunks already saved are whole: once that is mended, finish with "
-                f"python -m dmarl_jax.sweep --resume {out}" if saved else "nothing was saved")
-        return _error(f"cannot write {err.filename or out}: {err.strerror or err}; {then}")
-    from dmarl_jax.report import tables  # noqa: PLC0415
-
+        return _error(session.write_failure(err, out))
     if was_complete:
         log(f"{out} is complete; nothing to compute")
     tables.print_table(results)
@@ -246,16 +170,14 @@ def _main(args, argv, where: dict) -> int:
     return 0
 
 
-def _merge(out: Path, shards, command, log, repair: bool = False) -> int:
+def _merge(out: Path, folders, command, log, repair: bool = False) -> int:
     """``--merge DIR ... --out DIR`` (or ``--resume`` of a merged folder)."""
     try:
-        merged, shard_names = session.merge(out, shards, command, _report(), repair=repair, log=log)
+        merged, shard_names = shards.merge_into(out, folders, command, _REPORT, repair=repair, log=log)
     except (folder.FolderError, C.ConfigError) as err:
         return _error(str(err))
     except OSError as err:
         return _error(f"{err.filename or out}: {err.strerror or err}")
-    from dmarl_jax.report import tables  # noqa: PLC0415
-
     tables.print_table(merged)
     print(f"merged {len(shard_names)} shards into {out}")
     return 0
@@ -265,11 +187,7 @@ def console_main() -> int:
     """The command (``python -m dmarl_jax.sweep`` and ``dmarl-sweep``): :func:`main`'s exit status."""
     code = main()
     if code in (130, 143):
-        # An interrupted XLA computation may still be running on its threads, and the interpreter's
-        # shutdown can crash under it: the folder is consistent now, so leave without it.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        interrupts.leave(code)
     return code
 
 

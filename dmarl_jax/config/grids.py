@@ -81,6 +81,23 @@ def validate_sweep(raw, source: str) -> dict:
     free), ``max_hours`` (refuse a sweep whose worst case would take
     longer; default 24), ``plot_axes`` (two swept keys for the heatmap).
     """
+    raw = _known_keys(raw, source)
+    modes = [k for k in MODE_KEYS if k in raw]
+    if len(modes) > 1:
+        raise ConfigError(f"{source}: [sweep] takes at most one of grid, settings, random; got {modes}")
+    out: dict[str, Any] = {"mode": modes[0] if modes else None}
+    if out["mode"] is not None:
+        out.update(_MODES[out["mode"]](raw, source))
+    for k in ("samples", "sample_seed"):
+        if k in raw and out["mode"] != "random":
+            raise ConfigError(f"{source}: sweep.{k} applies to sweep.random only")
+    out.update(_engine_options(raw, out, source))
+    return out
+
+
+def _known_keys(raw, source: str) -> dict:
+    """A [sweep] table flattened (:func:`flatten`), once it is a table of
+    known keys, none nested too deep."""
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: [sweep] must be a table")
     for k, v in raw.items():
@@ -91,72 +108,87 @@ def validate_sweep(raw, source: str) -> dict:
         if k not in SWEEP_KEYS:
             raise ConfigError(f"{source}: unknown key sweep.{k}{S.suggest(k, SWEEP_KEYS)}; "
                                 f"allowed: {', '.join(SWEEP_KEYS)}")
-    modes = [k for k in MODE_KEYS if k in raw]
-    if len(modes) > 1:
-        raise ConfigError(f"{source}: [sweep] takes at most one of grid, settings, random; got {modes}")
-    out: dict[str, Any] = {"mode": modes[0] if modes else None}
-    if "grid" in raw:
-        grid = raw["grid"]
-        if not isinstance(grid, dict) or not grid:
-            raise ConfigError(f"{source}: sweep.grid must be a non-empty table of section.key = [values]")
-        out["grid"] = {}
-        for dotted, values in grid.items():
-            field = S.field_of(dotted, f"{source}: sweep.grid")
-            if not isinstance(values, list) or not values:
-                raise ConfigError(f"{source}: sweep.grid.{dotted} must be a non-empty list of values")
-            vals = [S.coerce(field, v, f"{source}: sweep.grid.{dotted}") for v in values]
-            seen = [json.dumps(v) for v in vals]
-            dup = next((v for i, v in enumerate(vals) if seen[i] in seen[:i]), None)
-            if dup is not None:
-                raise ConfigError(f"{source}: sweep.grid.{dotted} lists {dup!r} twice; "
-                                  f"allowed: distinct values")
-            out["grid"][dotted] = vals
-        n = math.prod(len(v) for v in out["grid"].values())
-        if n > MAX_SETTINGS:
-            raise ConfigError(f"{source}: sweep.grid has {n} settings; allowed: at most {MAX_SETTINGS}")
-    elif "settings" in raw:
-        sets = raw["settings"]
-        if not isinstance(sets, list) or not sets or not all(isinstance(s, dict) for s in sets):
-            raise ConfigError(f"{source}: sweep.settings must be a non-empty list of tables")
-        if len(sets) > MAX_SETTINGS:
-            raise ConfigError(f"{source}: sweep.settings has {len(sets)} entries; "
-                              f"allowed: at most {MAX_SETTINGS}")
-        out["settings"] = []
-        first: dict[str, int] = {}
-        for i, s in enumerate(sets):
-            ov = {d: S.coerce(S.field_of(d, f"{source}: sweep.settings[{i}]"), v,
-                              f"{source}: sweep.settings[{i}].{d}") for d, v in s.items()}
-            text = json.dumps(sorted(ov.items()))
-            if text in first:
-                raise ConfigError(f"{source}: sweep.settings[{i}] repeats sweep.settings[{first[text]}]; "
-                                  f"allowed: distinct settings")
-            first[text] = i
-            out["settings"].append(ov)
-    elif "random" in raw:
-        rnd = raw["random"]
-        if not isinstance(rnd, dict) or not rnd:
-            raise ConfigError(f"{source}: sweep.random must be a non-empty table of section.key = [low, high]")
-        out["random"] = {}
-        for dotted, bounds in rnd.items():
-            field = S.field_of(dotted, f"{source}: sweep.random")
-            if field.kind not in ("float", "floats") or not isinstance(bounds, list) or len(bounds) != 2:
-                raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high] of a float key")
-            if any(v is None or isinstance(v, bool) or not isinstance(v, (int, float)) for v in bounds):
-                raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high], two numbers; "
-                                  f"got {S.short(bounds)}")
-            lo, hi = (S.coerce(field, v, f"{source}: sweep.random.{dotted}") for v in bounds)
-            if lo >= hi:
-                raise ConfigError(f"{source}: sweep.random.{dotted}: low {lo} must be below high {hi} "
-                                  f"(for one value, set {dotted} itself or use sweep.grid)")
-            out["random"][dotted] = [lo, hi]
-        out["samples"] = _int(raw, "samples", source, 1, 16)
-        if out["samples"] > MAX_SETTINGS:
-            raise ConfigError(f"{source}: sweep.samples is {out['samples']}; allowed: at most {MAX_SETTINGS}")
-        out["sample_seed"] = _int(raw, "sample_seed", source, 0, 0)
-    for k in ("samples", "sample_seed"):
-        if k in raw and out["mode"] != "random":
-            raise ConfigError(f"{source}: sweep.{k} applies to sweep.random only")
-    # Engine options.
+    return raw
+
+
+def _grid(raw: dict, source: str) -> dict:
+    """``sweep.grid``: each key's distinct values, checked as that key's."""
+    grid = raw["grid"]
+    if not isinstance(grid, dict) or not grid:
+        raise ConfigError(f"{source}: sweep.grid must be a non-empty table of section.key = [values]")
+    out: dict[str, list] = {}
+    for dotted, values in grid.items():
+        field = S.field_of(dotted, f"{source}: sweep.grid")
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{source}: sweep.grid.{dotted} must be a non-empty list of values")
+        vals = [S.coerce(field, v, f"{source}: sweep.grid.{dotted}") for v in values]
+        seen = [json.dumps(v) for v in vals]
+        dup = next((v for i, v in enumerate(vals) if seen[i] in seen[:i]), None)
+        if dup is not None:
+            raise ConfigError(f"{source}: sweep.grid.{dotted} lists {dup!r} twice; "
+                              f"allowed: distinct values")
+        out[dotted] = vals
+    n = math.prod(len(v) for v in out.values())
+    if n > MAX_SETTINGS:
+        raise ConfigError(f"{source}: sweep.grid has {n} settings; allowed: at most {MAX_SETTINGS}")
+    return {"grid": out}
+
+
+def _settings(raw: dict, source: str) -> dict:
+    """``sweep.settings``: distinct tables of overrides, each value checked."""
+    sets = raw["settings"]
+    if not isinstance(sets, list) or not sets or not all(isinstance(s, dict) for s in sets):
+        raise ConfigError(f"{source}: sweep.settings must be a non-empty list of tables")
+    if len(sets) > MAX_SETTINGS:
+        raise ConfigError(f"{source}: sweep.settings has {len(sets)} entries; "
+                          f"allowed: at most {MAX_SETTINGS}")
+    out = []
+    first: dict[str, int] = {}
+    for i, s in enumerate(sets):
+        ov = {d: S.coerce(S.field_of(d, f"{source}: sweep.settings[{i}]"), v,
+                          f"{source}: sweep.settings[{i}].{d}") for d, v in s.items()}
+        text = json.dumps(sorted(ov.items()))
+        if text in first:
+            raise ConfigError(f"{source}: sweep.settings[{i}] repeats sweep.settings[{first[text]}]; "
+                              f"allowed: distinct settings")
+        first[text] = i
+        out.append(ov)
+    return {"settings": out}
+
+
+def _random(raw: dict, source: str) -> dict:
+    """``sweep.random``: [low, high] of float keys, with ``samples`` and
+    ``sample_seed``."""
+    rnd = raw["random"]
+    if not isinstance(rnd, dict) or not rnd:
+        raise ConfigError(f"{source}: sweep.random must be a non-empty table of section.key = [low, high]")
+    out: dict[str, list] = {}
+    for dotted, bounds in rnd.items():
+        field = S.field_of(dotted, f"{source}: sweep.random")
+        if field.kind not in ("float", "floats") or not isinstance(bounds, list) or len(bounds) != 2:
+            raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high] of a float key")
+        if any(v is None or isinstance(v, bool) or not isinstance(v, (int, float)) for v in bounds):
+            raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high], two numbers; "
+                              f"got {S.short(bounds)}")
+        lo, hi = (S.coerce(field, v, f"{source}: sweep.random.{dotted}") for v in bounds)
+        if lo >= hi:
+            raise ConfigError(f"{source}: sweep.random.{dotted}: low {lo} must be below high {hi} "
+                              f"(for one value, set {dotted} itself or use sweep.grid)")
+        out[dotted] = [lo, hi]
+    samples = _int(raw, "samples", source, 1, 16)
+    if samples > MAX_SETTINGS:
+        raise ConfigError(f"{source}: sweep.samples is {samples}; allowed: at most {MAX_SETTINGS}")
+    return {"random": out, "samples": samples, "sample_seed": _int(raw, "sample_seed", source, 0, 0)}
+
+
+#: The check of each sweep mode: the raw [sweep] table -> its validated entries.
+_MODES = {"grid": _grid, "settings": _settings, "random": _random}
+
+
+def _engine_options(raw: dict, sweep: dict, source: str) -> dict:
+    """The engine options a [sweep] table gives (``sweep``: its mode's
+    entries, validated, whose swept keys ``plot_axes`` must name)."""
+    out: dict[str, Any] = {}
     if "trace" in raw:
         if not isinstance(raw["trace"], bool):
             raise ConfigError(f"{source}: sweep.trace must be true or false, got {raw['trace']!r}")
@@ -172,7 +204,7 @@ def validate_sweep(raw, source: str) -> dict:
             out[k] = v
     if "plot_axes" in raw:
         axes = raw["plot_axes"]
-        swept = swept_keys(out)
+        swept = swept_keys(sweep)
         if (not isinstance(axes, list) or len(axes) != 2 or not all(isinstance(a, str) for a in axes)
                 or axes[0] == axes[1]):
             raise ConfigError(f"{source}: sweep.plot_axes must be two different swept keys, got {axes!r}; "

@@ -15,14 +15,22 @@ import tomllib
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import files, plan as plan_mod, sharding
+from dmarl_jax.engine import files, sharding
+from dmarl_jax.engine.budget import (
+    CARRY_COPIES,
+    DEFAULT_MAX_HOURS,
+    NOMINAL_RUN_STEPS_PER_S,
+    PlanError,
+    default_device_budget,
+    gib,
+)
 from dmarl_jax.engine.execute import ExperimentResult, run_experiment
-from dmarl_jax.engine.plan import PlanError, setting_configs
+from dmarl_jax.engine.plan import setting_configs
 from dmarl_jax.train import greedy
 from dmarl_jax.train.greedy import Reach
 from dmarl_jax.train.spec import TrainSpec
@@ -81,7 +89,7 @@ class Controller:
         return path
 
     @classmethod
-    def load(cls, path) -> "Controller":
+    def load(cls, path) -> Controller:
         """Reads what :meth:`save` wrote; the config is validated again.
 
         Raises:
@@ -239,7 +247,7 @@ def train(cfg: dict) -> tuple[Controller, ExperimentResult]:
 
 def goal_bytes(spec: TrainSpec, record: bool = False, tables: int = 1) -> dict:
     """Bytes per goal of one vmapped (or scanned) greedy rollout, as the
-    sweep planner counts a run (:func:`dmarl_jax.engine.plan.run_bytes`).
+    sweep planner counts a run (:func:`dmarl_jax.engine.budget.run_bytes`).
 
     Args:
       spec: the static structure.
@@ -250,8 +258,8 @@ def goal_bytes(spec: TrainSpec, record: bool = False, tables: int = 1) -> dict:
     Returns:
       dict with ``output`` (the goal's :class:`Reach` per table, which comes
       back to the host), ``inputs`` (its goal, key, start pose and goal
-      sampling uniforms) and ``device`` (:data:`plan.CARRY_COPIES
-      <dmarl_jax.engine.plan.CARRY_COPIES>` copies of the loop's carry,
+      sampling uniforms) and ``device`` (:data:`budget.CARRY_COPIES
+      <dmarl_jax.engine.budget.CARRY_COPIES>` copies of the loop's carry,
       which holds the returned fields with the goal and the pose, plus
       outputs and inputs).
     """
@@ -259,24 +267,24 @@ def goal_bytes(spec: TrainSpec, record: bool = False, tables: int = 1) -> dict:
     out = tables * greedy.reach_bytes(spec, record)
     inputs = 3 * 4 + 8 + J * 4 + spec.env.n_goal_uniforms * 4
     carry = out + tables * inputs
-    return {"output": out, "inputs": inputs, "device": plan_mod.CARRY_COPIES * carry + out + inputs}
+    return {"output": out, "inputs": inputs, "device": CARRY_COPIES * carry + out + inputs}
 
 
 def device_budget() -> tuple[float, str]:
     """Bytes the rollouts may use on the default device, and what they
     are: the sweep planner's default budget."""
-    return plan_mod.default_device_budget(jax.devices()[0])
+    return default_device_budget(jax.devices()[0])
 
 
 def check_goals(spec: TrainSpec, n: int, *, flag: str = "--goals", record: bool = False, tables: int = 1,
                 episodes_per_goal: int = 1, memory_budget: float | None = None,
-                host_free: float | None = None, max_hours: float = plan_mod.DEFAULT_MAX_HOURS) -> dict:
+                host_free: float | None = None, max_hours: float = DEFAULT_MAX_HOURS) -> dict:
     """Refuses, before any work, ``n`` goals whose rollouts would not fit
     the memory or would take too long, with the sweep planner's rules:
     device memory within ``memory_budget``, results within half the free
     host memory, and the worst case (every episode to the step limit) within
-    ``max_hours`` at :data:`plan.NOMINAL_RUN_STEPS_PER_S
-    <dmarl_jax.engine.plan.NOMINAL_RUN_STEPS_PER_S>`.
+    ``max_hours`` at :data:`budget.NOMINAL_RUN_STEPS_PER_S
+    <dmarl_jax.engine.budget.NOMINAL_RUN_STEPS_PER_S>`.
 
     Args:
       spec: the static structure.
@@ -301,13 +309,12 @@ def check_goals(spec: TrainSpec, n: int, *, flag: str = "--goals", record: bool 
     budget, which = device_budget() if memory_budget is None else (float(memory_budget), "given")
     free = sharding.host_memory_bytes() if host_free is None else float(host_free)
     steps_per_goal = episodes_per_goal * spec.env.max_steps
-    max_steps = max_hours * 3600 * plan_mod.NOMINAL_RUN_STEPS_PER_S
+    max_steps = max_hours * 3600 * NOMINAL_RUN_STEPS_PER_S
     n_mem = min(int(budget // per["device"]), int(0.5 * free // per["output"]))
     n_time = int(max_steps // steps_per_goal)
     most = min(n_mem, n_time)
     device_b, host_b, worst = n * per["device"], n * per["output"], n * steps_per_goal
-    worst_h = worst / plan_mod.NOMINAL_RUN_STEPS_PER_S / 3600
-    gib = plan_mod.gib
+    worst_h = worst / NOMINAL_RUN_STEPS_PER_S / 3600
     what = f"{per['device']} B per goal" + (f" with {tables} tables at once" if tables > 1 else "")
     if device_b > budget:
         raise PlanError(f"{flag} {n}: the greedy rollouts need about {gib(device_b)} ({what}), more than the "
@@ -318,7 +325,7 @@ def check_goals(spec: TrainSpec, n: int, *, flag: str = "--goals", record: bool 
     if n > n_time:
         raise PlanError(f"{flag} {n}: at most {worst:.3g} steps ({episodes_per_goal} episode(s) per goal to the "
                         f"step limit {spec.env.max_steps}), about {worst_h:.3g} h at a nominal "
-                        f"{plan_mod.NOMINAL_RUN_STEPS_PER_S:.0e} steps/s; the limit is {max_hours:g} h; "
+                        f"{NOMINAL_RUN_STEPS_PER_S:.0e} steps/s; the limit is {max_hours:g} h; "
                         f"allowed: at most {most}")
     return {"device_bytes": int(device_b), "host_bytes": int(host_b), "worst_steps": int(worst),
             "worst_hours": worst_h, "max_goals": most}

@@ -11,16 +11,18 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
-import numpy as np
 import jax
+import numpy as np
 
 import dmarl_jax
 from dmarl_jax.engine import sharding
-from dmarl_jax.engine.plan import ExperimentPlan, Group, Plan, _key_data, plan, run_bytes
+from dmarl_jax.engine.budget import run_bytes
+from dmarl_jax.engine.plan import ExperimentPlan, Group, Plan, _key_data, plan
 from dmarl_jax.train.lanes import make_train_batch
 from dmarl_jax.train.spec import TrainSpec
 
@@ -169,6 +171,14 @@ def _missing(p: Plan, store, plan_id: str) -> list[tuple]:
 
         missing = np.asarray(multihost_utils.broadcast_one_to_all(missing), bool)
     return [t for t, m in zip(every, missing) if m]
+
+
+def progress_bar(total: int):
+    """A bar on stderr for ``total`` chunks (tqdm): the command line's
+    ``progress`` for :func:`execute`."""
+    from tqdm import tqdm  # noqa: PLC0415
+
+    return tqdm(total=total, unit="chunk", desc="sweep", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
 
 
 def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable = lambda *a: None,

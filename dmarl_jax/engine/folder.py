@@ -1,8 +1,9 @@
 """A results folder before and between runs: which folders a sweep may write
 (only new, empty or its own), the manifest that makes it resumable and the
 saved configs it is rebuilt from, the checks a resume must pass (same
-configs, same chunk plan, same numeric code), reading a finished folder
-back, and merging the folders of a sweep split into shards.
+configs, same chunk plan, same numeric code), and reading a finished
+folder back (merging the folders of a sweep split into shards:
+:mod:`dmarl_jax.engine.shards`).
 
 The files themselves are written and checked by :mod:`dmarl_jax.engine.store`.
 """
@@ -11,12 +12,9 @@ from __future__ import annotations
 
 import datetime as dt
 import difflib
-import os
 import re
 import tomllib
 from pathlib import Path
-
-import numpy as np
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
@@ -69,15 +67,6 @@ def manifest(p: Plan, texts: list[str], code: str | None = None) -> dict:
         "estimate": p.estimate,
         "shard": shard_text(p.experiments[0].shard) if p.experiments else None,
     }
-
-
-def merge_manifest(folders, merged: list[ExperimentResult]) -> dict:
-    """The manifest of a merged folder: its shards' folders, so that
-    ``--resume`` merges them again."""
-    return {"version": MANIFEST_VERSION, "kind": "merge",
-            "merged_from": [os.path.abspath(f) for f in folders],
-            "experiments": [{"name": r.cfg["experiment"]["name"], "config": f"{r.cfg['experiment']['name']}.toml",
-                             "text": C.dumps(r.cfg)} for r in merged]}
 
 
 def shard_text(shard: tuple | None) -> str | None:
@@ -159,6 +148,20 @@ def write_configs(out: Path, names: list[str], texts: list[str]) -> None:
     """Saves each experiment's config in ``out``, under its header."""
     for i, (name, text) in enumerate(zip(names, texts)):
         files.atomic_write_text(out / f"{name}.toml", config_file_text(i + 1, len(names), name, text))
+
+
+def lock(out: Path) -> files.FolderLock:
+    """The lock of ``out``, held by this process until released.
+
+    Raises:
+      FolderError: another sweep holds it.
+    """
+    held = files.FolderLock(out)
+    try:
+        held.acquire()
+    except RuntimeError as err:
+        raise FolderError(str(err)) from None
+    return held
 
 
 # -- resuming -----------------------------------------------------------------------
@@ -295,11 +298,11 @@ def load_experiments(folder) -> list[ExperimentResult]:
       store.ResultsError: the sweep has not finished, or a file is damaged.
     """
     folder = Path(folder)
-    return _experiments(folder, store.load(folder))
+    return experiments_of(folder, store.load(folder))
 
 
-def _experiments(folder: Path, loaded: dict) -> list[ExperimentResult]:
-    """:func:`load_experiments` of a folder already read by store.load."""
+def experiments_of(folder: Path, loaded: dict) -> list[ExperimentResult]:
+    """:func:`load_experiments` of a folder already read by ``store.load``."""
     meta = loaded["meta"]
     try:
         shard = parse_shard(meta.get("shard"))
@@ -335,70 +338,3 @@ def _experiments(folder: Path, loaded: dict) -> list[ExperimentResult]:
                                     run_s=float(exp.get("run_s", 0.0)),
                                     run_steps=int(exp.get("run_steps", 0))))
     return out
-
-
-def merge(folders) -> tuple[list[ExperimentResult], list[str]]:
-    """The experiments of complete shard folders (``--shard K/N``, every K
-    once, the same configs) put back together, settings in their sweep's
-    order: the arrays one unsharded sweep gives, since a run's numbers do
-    not depend on the other settings.
-
-    Returns:
-      (experiments, the shards as ``K/N``).
-    Raises:
-      FolderError: a folder is not a shard, shards are missing or repeated,
-        or their experiments or configs differ.
-    """
-    parts = []
-    for f in map(Path, folders):
-        try:
-            loaded = store.load(f)
-            exps = _experiments(f, loaded)
-        except (store.ResultsError, C.ConfigError) as err:
-            raise FolderError(f"--merge: {err}") from None
-        shard = parse_shard(loaded["meta"].get("shard"))
-        if shard is None:
-            raise FolderError(f"--merge: {f} holds a whole sweep, not a shard (--shard K/N)")
-        parts.append((shard, f, exps))
-    n = {s[1] for s, _, _ in parts}
-    ks = sorted(s[0] for s, _, _ in parts)
-    if len(n) != 1 or ks != list(range(next(iter(n)))):
-        raise FolderError(f"--merge: the shards are {[shard_text(s) for s, _, _ in parts]}; allowed: each of "
-                          f"0/N to N-1/N once, for one N")
-    N = next(iter(n))
-    parts.sort(key=lambda t: t[0][0])
-    names0 = [r.cfg["experiment"]["name"] for r in parts[0][2]]
-    for _, f, exps in parts[1:]:
-        names = [r.cfg["experiment"]["name"] for r in exps]
-        if names != names0:
-            only = [x for x in names0 if x not in names] or [x for x in names if x not in names0]
-            raise FolderError(f"--merge: {parts[0][1]} holds experiments {names0}, {f} holds {names} (differing: "
-                              f"{only or 'the order'}); shards of one sweep hold the same experiments")
-    merged = []
-    for e, first in enumerate(parts[0][2]):
-        name = first.cfg["experiment"]["name"]
-        text = C.dumps(first.cfg)
-        results = []
-        for shard, f, exps in parts:
-            if C.dumps(exps[e].cfg) != text:
-                raise FolderError(f"--merge: {f}'s experiment {name} has another config than "
-                                  f"{parts[0][1]}'s (first difference: "
-                                  f"{first_difference(text, C.dumps(exps[e].cfg))}); shards of one sweep share "
-                                  f"their configs")
-            results.append(exps[e])
-        full = grids.expand(first.cfg)
-        # As an unsharded sweep assembles them: an array whose trailing shape
-        # differs between settings (groups of other bins) is not stacked.
-        keys = [k for k in first.arrays if all(k in r.arrays and r.arrays[k].shape[1:] == first.arrays[k].shape[1:]
-                                               for r in results)]
-        arrays = {}
-        for k in keys:
-            a = np.empty((len(full),) + first.arrays[k].shape[1:], first.arrays[k].dtype)
-            for r_k, r in enumerate(results):
-                a[r_k::N] = r.arrays[k]
-            arrays[k] = a
-        merged.append(ExperimentResult(cfg=first.cfg, overrides=full, arrays=arrays,
-                                       compile_s=sum(r.compile_s for r in results),
-                                       run_s=sum(r.run_s for r in results),
-                                       run_steps=sum(r.run_steps for r in results)))
-    return merged, [shard_text(s) for s, _, _ in parts]

@@ -1,13 +1,16 @@
 """A results folder's life: a sweep prepared (configs read, plan made, the
 folder checked) before anything is written, then run into its folder
-(lock, configs, manifest, meta.json, chunks, the final files), resumed,
-repaired, or merged from the folders of its shards.
+(lock, configs, manifest, meta.json, chunks, the final files), resumed or
+repaired. The folder of a sweep merged from its shards is written by
+:func:`dmarl_jax.engine.shards.merge_into`.
 
 The command line (:mod:`dmarl_jax.sweep`) parses flags into
-:class:`Options`, calls :func:`prepare` and :func:`run` (or :func:`merge`),
-and prints. Every failure before work is a :class:`SessionError`,
-``config.ConfigError`` or ``plan.PlanError``; an interrupted session
-re-raises ``KeyboardInterrupt`` after recording it in meta.json.
+:class:`Options`, calls :func:`prepare_all` and :func:`run` (or
+``shards.merge_into``), and prints. Every failure before work is a
+:class:`SessionError` from :func:`prepare_all` (``config.ConfigError``,
+``plan.PlanError`` or ``folder.FolderError`` from :func:`prepare`); an
+interrupted session re-raises ``KeyboardInterrupt`` after recording it in
+meta.json.
 """
 
 from __future__ import annotations
@@ -16,11 +19,14 @@ import dataclasses
 import datetime as dt
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
+
+import jax
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import execute, files, folder, plan as plan_mod, store
+from dmarl_jax.engine import execute, files, final, folder, sharding, store
+from dmarl_jax.engine import plan as plan_mod
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.engine.folder import FolderError
 
@@ -32,6 +38,11 @@ DEFAULT_CONFIGS = (
     "best_planar.toml",
     "best_scara.toml",
 )
+#: Virtual CPU devices on a CPU-only machine when --devices is not given:
+#: one per core, at most 8. XLA runs a CPU device's program mostly on one
+#: thread, so one device leaves the other cores idle; on the 2-core machine
+#: two devices ran sweeps 1.6 to 1.9 times faster (docs/sweeps.md, Devices).
+MAX_AUTO_CPU_DEVICES = 8
 
 
 def builtin_config_path(name: str) -> Path:
@@ -54,6 +65,15 @@ class Options:
     max_hours: float | None = None
     force: bool = False
     shard: str | None = None
+    distributed: bool = False
+    coordinator: str | None = None
+    num_processes: int | None = None
+    process_id: int | None = None
+    timeout: int = sharding.DEFAULT_TIMEOUT_S
+
+
+class SessionError(ValueError):
+    """A sweep refused before any work, by this process or another (one line)."""
 
 
 @dataclasses.dataclass
@@ -67,6 +87,8 @@ class Prepared:
       manifest: the manifest of a resumed sweep (None for a new one).
       rebuilt: the manifest was damaged and ``manifest`` is rebuilt from
         the saved configs; it is written again.
+      writer: this process writes the folder (process 0); the others only
+        take part in the sharded calls (:func:`take_part`).
     """
 
     out: Path
@@ -74,6 +96,7 @@ class Prepared:
     plan: plan_mod.Plan
     manifest: dict | None = None
     rebuilt: bool = False
+    writer: bool = True
 
 
 @dataclasses.dataclass
@@ -142,9 +165,9 @@ def prepare(opts: Options, n_devices_here: int, platform: str, writer: bool = Tr
     if not opts.resume and writer:
         folder.check_new(out)
     chunk_runs_of = folder.stored_chunk_runs(manifest) if manifest else recorded.get("chunk_runs")
-    p = plan_mod.plan([c for c, _ in loaded], n_devices=opts.devices, chunk_runs=opts.chunk_runs,
-                      memory_gb=opts.memory_gb, max_hours=opts.max_hours, force=opts.force or bool(opts.resume),
-                      chunk_runs_of=chunk_runs_of, shard=shard, progress=log)
+    p = plan_mod.plan([c for c, _ in loaded], plan_mod.PlanOptions(
+        n_devices=opts.devices, chunk_runs=opts.chunk_runs, memory_gb=opts.memory_gb, max_hours=opts.max_hours,
+        force=opts.force or bool(opts.resume), chunk_runs_of=chunk_runs_of, shard=shard, progress=log))
     texts = [text for _, text in loaded]
     if rebuilt:
         if recorded.get("plan_id") not in (None, p.id):
@@ -153,70 +176,45 @@ def prepare(opts: Options, n_devices_here: int, platform: str, writer: bool = Tr
         manifest = folder.manifest(p, texts, code=recorded.get("code"))
     if manifest is not None:
         folder.check_resume(out, p, manifest, texts, force=opts.force)
-    return Prepared(out=out, loaded=loaded, plan=p, manifest=manifest, rebuilt=rebuilt)
+    return Prepared(out=out, loaded=loaded, plan=p, manifest=manifest, rebuilt=rebuilt, writer=writer)
+
+
+def prepare_all(opts: Options, log: Callable = lambda *a: None) -> Prepared | MergeRepair:
+    """Starts this process's devices (and, with ``opts.distributed``, joins
+    the run's other processes), then :func:`prepare` on every process:
+    process 0 is the only one that writes the results folder; every process
+    checks the configs and the plan, and none starts while another has
+    refused the run.
+
+    Raises:
+      SessionError: this process or another refused, with its message.
+    """
+    # Before anything starts JAX's backends: virtual CPU devices, one per
+    # core (a no-op on accelerators and when XLA_FLAGS already chose); never
+    # more than the cores, so that --devices beyond them is refused below.
+    cores = os.cpu_count() or 1
+    sharding.configure_cpu_devices(min(opts.devices or MAX_AUTO_CPU_DEVICES, cores))
+    if opts.distributed:
+        try:
+            settings = sharding.distributed_settings(opts.coordinator, opts.num_processes, opts.process_id)
+            sharding.initialize_distributed(settings, opts.timeout)
+        except sharding.DistributedError as err:
+            raise SessionError(str(err)) from None
+    error = None
+    devices = jax.devices()
+    try:
+        prep = prepare(opts, len(devices), devices[0].platform, jax.process_index() == 0, log)
+    except (C.ConfigError, plan_mod.PlanError, FolderError, store.ResultsError) as err:
+        error = str(err)
+    except OSError as err:
+        error = f"{err.filename or opts.resume or opts.out}: {err.strerror or err}"
+    if not sharding.agree(error is None):
+        raise SessionError(error or "another process refused the run (its message says why)")
+    return prep
 
 
 def _dump(meta: dict) -> str:
     return files.json_text(meta)
-
-
-def experiments_meta(all_results: list[ExperimentResult], out: Path) -> list[dict]:
-    """meta.json's ``experiments``: each one's name, robot, settings,
-    restarts, the sha256 of its saved config, and times."""
-    rows = []
-    for r in all_results:
-        name = r.cfg["experiment"]["name"]
-        rows.append({"name": name, "robot": r.cfg["robot"]["name"], "settings": r.overrides,
-                     "restarts": r.cfg["experiment"]["restarts"], "episodes": r.cfg["experiment"]["episodes"],
-                     "config_sha256": files.sha256_hex((out / f"{name}.toml").read_bytes()),
-                     "compile_s": r.compile_s, "run_s": r.run_s, "run_steps": r.run_steps})
-    return rows
-
-
-@dataclasses.dataclass(frozen=True)
-class Report:
-    """What the final files say, from the layer above (:mod:`dmarl_jax.report`).
-
-    Attributes:
-      rows: an experiment's summary.csv rows (``report.tables.summary_rows``).
-      figures: ``figures(plots_folder, experiment) -> paths written``; None
-        for no figures.
-    """
-
-    rows: Callable[[ExperimentResult], list[dict]]
-    figures: Callable[[Path, ExperimentResult], list[Path]] | None = None
-
-
-def write_final(out: Path, all_results: list[ExperimentResult], meta: dict, report: Report,
-                log: Callable) -> dict:
-    """Writes summary.csv, results.npz and the plots, then meta.json with
-    ``"complete": true`` and the files' record last (a reader that sees it
-    may trust every other file, and checks each against the record)."""
-    rows: list[dict] = []
-    arrays: dict = {}
-    plots: list[str] = []
-    plot_errors: list[str] = []
-    for res in all_results:
-        name = res.cfg["experiment"]["name"]
-        rows.extend(report.rows(res))
-        for k, v in res.arrays.items():
-            arrays[f"{name}.{k}"] = v
-        if report.figures is None:
-            continue
-        try:
-            plots.extend(str(p.relative_to(out)) for p in report.figures(out / "plots", res))
-        except Exception as err:  # noqa: BLE001 - a failed figure must not lose the numbers
-            plot_errors.append(f"{name}: {type(err).__name__}: {err}")
-            log(f"[{name}] warning: plots failed: {err}")
-    text = files.csv_text(rows)
-    record, npz = store.final_record(text, arrays)
-    files.atomic_write_text(out / "summary.csv", text)
-    files.atomic_write_bytes(out / "results.npz", npz)
-    meta = dict(meta, version=store.META_VERSION, complete=True, plots=plots, plot_errors=plot_errors,
-                files=record, experiments=experiments_meta(all_results, out),
-                finished=dt.datetime.now().isoformat(timespec="seconds"))
-    files.atomic_write_text(out / "meta.json", _dump(meta))
-    return meta
 
 
 def _old_meta(out: Path, log: Callable) -> dict:
@@ -227,7 +225,17 @@ def _old_meta(out: Path, log: Callable) -> dict:
         return {}
 
 
-def run(prep: Prepared, command: list, environment: dict, report: Report, progress: Callable | None = None,
+def environment_of(p: plan_mod.Plan) -> dict:
+    """meta.json's ``environment``: versions, the devices ``p`` runs on,
+    the processes and XLA_FLAGS."""
+    env = store.environment_info()
+    env["devices_used"] = [str(d) for d in jax.devices()[:p.n_devices]]
+    env["process_count"] = jax.process_count()
+    env["xla_flags"] = os.environ.get("XLA_FLAGS", "")
+    return env
+
+
+def run(prep: Prepared, command: list, report: final.Report, progress: Callable | None = None,
         log: Callable = lambda *a: None, stop: Callable[[], bool] = lambda: False
         ) -> tuple[list[ExperimentResult], bool]:
     """Process 0's part of a sweep: the folder's files around the chunks it
@@ -244,9 +252,10 @@ def run(prep: Prepared, command: list, environment: dict, report: Report, progre
       KeyboardInterrupt: after recording the interruption in meta.json.
     """
     out, p, manifest = prep.out, prep.plan, prep.manifest
+    environment = environment_of(p)
     t0 = time.perf_counter()
     chunks = store.FolderStore(out)
-    lock = _lock(out)
+    lock = folder.lock(out)
     meta: dict = {}
     try:
         if manifest is None and (out / "manifest.json").exists():  # another sweep got there first
@@ -288,7 +297,7 @@ def run(prep: Prepared, command: list, environment: dict, report: Report, progre
             resumed=len(sessions) - 1)
         if stop():
             raise KeyboardInterrupt
-        write_final(out, all_results, meta, report, log)
+        final.write_final(out, all_results, meta, report, log)
     except KeyboardInterrupt:
         if meta.get("sessions"):
             meta["sessions"][-1].update(state="interrupted", wall_s=time.perf_counter() - t0)
@@ -300,6 +309,28 @@ def run(prep: Prepared, command: list, environment: dict, report: Report, progre
     finally:
         lock.release()
     return all_results, False
+
+
+def take_part(prep: Prepared) -> None:
+    """Another process's part of a sweep (not process 0): the same sharded
+    calls as process 0's :func:`run`, writing nothing."""
+    execute.execute(prep.plan, store.FolderStore(prep.out), writer=False)
+
+
+def write_failure(err: OSError, out: Path) -> str:
+    """The message of a file that :func:`run` could not write in ``out``,
+    and how to finish the sweep."""
+    saved = (out / "manifest.json").exists()
+    then = (f"the chunks already saved are whole: once that is mended, finish with "
+            f"python -m dmarl_jax.sweep --resume {out}" if saved else "nothing was saved")
+    return f"cannot write {err.filename or out}: {err.strerror or err}; {then}"
+
+
+def interrupted(out: Path | None) -> str:
+    """What an interrupted sweep left in ``out`` (None: no folder known yet)."""
+    if out is not None and (out / "manifest.json").exists():
+        return f"the finished chunks are saved; continue with: python -m dmarl_jax.sweep --resume {out}"
+    return "nothing was written"
 
 
 def _start(prep: Prepared, old_meta: dict, command: list, environment: dict) -> dict:
@@ -324,43 +355,3 @@ def _start(prep: Prepared, old_meta: dict, command: list, environment: dict) -> 
             "environment": environment, "sessions": sessions}
     files.atomic_write_text(out / "meta.json", _dump(meta))
     return meta
-
-
-def _lock(out: Path) -> files.FolderLock:
-    lock = files.FolderLock(out)
-    try:
-        lock.acquire()
-    except RuntimeError as err:
-        raise FolderError(str(err)) from None
-    return lock
-
-
-def merge(out: Path, shards: list, command: list, report: Report, repair: bool = False,
-          log: Callable = lambda *a: None) -> tuple[list[ExperimentResult], list[str]]:
-    """One complete results folder ``out`` from the complete folders of
-    every shard of a sweep (no computing); ``repair``: ``out`` is a merged
-    folder being written again (``--resume``).
-
-    Returns:
-      (the merged experiments, the shards as ``K/N``).
-    Raises:
-      FolderError: the shards do not make one sweep, or ``out`` is taken.
-      OSError: a file could not be written.
-    """
-    merged, shard_names = folder.merge(shards)
-    if not repair:
-        folder.check_new(out)
-    lock = _lock(out)
-    try:
-        names = [r.cfg["experiment"]["name"] for r in merged]
-        files.atomic_write_text(out / "manifest.json", _dump(folder.merge_manifest(shards, merged)))
-        folder.write_configs(out, names, [C.dumps(r.cfg) for r in merged])
-        meta = {"version": store.META_VERSION, "complete": False, "command": command,
-                "merged_from": [os.path.abspath(f) for f in shards], "shards": shard_names,
-                "compile_s": sum(r.compile_s for r in merged), "run_s": sum(r.run_s for r in merged)}
-        files.atomic_write_text(out / "meta.json", _dump(meta))
-        files.clean_temporaries(out)
-        write_final(out, merged, meta, report, log)
-    finally:
-        lock.release()
-    return merged, shard_names

@@ -215,7 +215,7 @@ CLI_BAD = [
     ("[reward]\nn = 30.0\n", (), "Q values could reach"),
     ("", ("--set", "agent.alpah=0.3"), "--set agent.alpah: unknown key agent.alpah (did you mean 'alpha'?)"),
     ("", ("--set", "agent.alpha"), "expected KEY=VALUE"),
-    ("", ("--set", "reward.kind=sparse"), "allowed: continuous | discrete | authors"),
+    ("", ("--set", "reward.kind=sparse"), "reward.kind: 'sparse' is not allowed; allowed: "),
     ("", ("--set", "experiment.seed=-3"), "experiment.seed: -3 is out of range"),
     ("", ("--set", "env.max_steps=[1, 2]"), "env.max_steps: expected an integer (one value"),
 ]

@@ -18,8 +18,9 @@ from builders import tiny
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
-from dmarl_jax.engine import files, folder, session, store
+from dmarl_jax.engine import files, final, folder, store
 from dmarl_jax.engine import plan as plan_mod
+from dmarl_jax.engine import shards as shards_mod
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.report import tables
 
@@ -250,7 +251,7 @@ def test_the_manifest_records_each_experiments_layout(tmp_path):
 def test_a_merge_manifest_reads_back(tmp_path):
     cfg = tiny()
     merged = [ExperimentResult(cfg=cfg, overrides=[{}], arrays={}, compile_s=0.0, run_s=0.0, run_steps=0)]
-    m = folder.merge_manifest([tmp_path / "s0", "s1"], merged)
+    m = shards_mod.merge_manifest([tmp_path / "s0", "s1"], merged)
     assert m == {"version": folder.MANIFEST_VERSION, "kind": "merge",
                  "merged_from": [str(tmp_path / "s0"), os.path.abspath("s1")],
                  "experiments": [{"name": "run", "config": "run.toml", "text": C.dumps(cfg)}]}
@@ -332,12 +333,12 @@ def shards(tmp_path):
 
 
 #: summary.csv's rows as the sweep writes them; no figures (they are not what is tested here).
-REPORT = session.Report(rows=tables.summary_rows, figures=None)
+REPORT = final.Report(rows=tables.summary_rows, figures=None)
 
 
 def test_a_merged_folders_meta_json(tmp_path, shards):
     out = tmp_path / "m"
-    merged, names = session.merge(out, shards, ["dmarl_jax.sweep", "--merge"], REPORT)
+    merged, names = shards_mod.merge_into(out, shards, ["dmarl_jax.sweep", "--merge"], REPORT)
     assert names == ["0/2", "1/2"]
     meta = store.read_meta(out)
     assert set(meta) == {"version", "complete", "command", "merged_from", "shards", "compile_s", "run_s",
@@ -357,7 +358,7 @@ def test_a_merge_refuses_an_out_holding_a_users_file(tmp_path, shards):
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     with pytest.raises(folder.FolderError, match="did not write"):
-        session.merge(out, shards, ["x"], REPORT)
+        shards_mod.merge_into(out, shards, ["x"], REPORT)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
 
 
@@ -365,10 +366,10 @@ def test_a_merge_stopped_before_its_final_files_leaves_meta_json_incomplete(tmp_
     def fail(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(session, "write_final", fail)
+    monkeypatch.setattr(final, "write_final", fail)
     out = tmp_path / "m"
     with pytest.raises(OSError, match="disk full"):
-        session.merge(out, shards, ["x"], REPORT)
+        shards_mod.merge_into(out, shards, ["x"], REPORT)
     meta = store.read_meta(out)
     assert meta["complete"] is False and not store.is_complete(out)
     with pytest.raises(store.IncompleteResultsError):
@@ -377,7 +378,7 @@ def test_a_merge_stopped_before_its_final_files_leaves_meta_json_incomplete(tmp_
 
 def test_merge_puts_the_settings_back_in_the_sweeps_order_whatever_the_order_given(shards):
     for given in (shards, shards[::-1]):
-        merged, names = folder.merge(given)
+        merged, names = shards_mod.merge(given)
         assert names == ["0/2", "1/2"]
         (r,) = merged
         np.testing.assert_array_equal(r.arrays["total_steps"], [[100, 100], [101, 101]])
@@ -391,7 +392,7 @@ def test_merge_leaves_out_an_array_only_some_shards_hold(tmp_path):
     cfg = swept()
     shard_folder(tmp_path / "s0", cfg, 0, 2, run_s=0.5, extra={"q_tables": np.zeros((1, 2, 3), np.float32)})
     shard_folder(tmp_path / "s1", cfg, 1, 2, run_s=0.5)
-    (r,) = folder.merge([tmp_path / "s0", tmp_path / "s1"])[0]
+    (r,) = shards_mod.merge([tmp_path / "s0", tmp_path / "s1"])[0]
     assert sorted(r.arrays) == ["steps", "success", "total_steps"]
 
 
@@ -403,7 +404,7 @@ def test_merge_refuses_shards_that_are_not_each_of_one_split_once(tmp_path, part
         shard_folder(tmp_path / f"s{j}", cfg, k, n, run_s=0.5)
         paths.append(tmp_path / f"s{j}")
     with pytest.raises(folder.FolderError, match="allowed: each of 0/N to N-1/N once"):
-        folder.merge(paths)
+        shards_mod.merge(paths)
 
 
 # -- rebuilding a damaged manifest from the saved configs ----------------------------------
