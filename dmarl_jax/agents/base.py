@@ -1,6 +1,7 @@
-"""The values the agents layer is made of: traced learning parameters, and
-learners and architectures as small records of pure functions (after
-optax's ``GradientTransformation(init, update)``).
+"""The values the agents layer is made of: learners and architectures as
+small records of pure functions (after optax's
+``GradientTransformation(init, update)``); the traced learning parameters
+they read are :class:`dmarl_jax.agents.params.AgentParams`.
 
 A learner says how one agent learns from one transition: its TD target and
 the increment it adds to Q(s, a) (plus any extra per-entry table, such as
@@ -16,36 +17,10 @@ from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple
 
-import jax
-
 #: Ways to break ties among equal maximal Q values: uniformly at random
 #: (default), or the lowest action index (MATLAB's ``max``, as the authors'
 #: code; with Q = 0 everywhere at the start this favours action 0).
 TIE_BREAKS = ("random", "first")
-
-
-class AgentParams(NamedTuple):
-    """Traced learning parameters, float32 scalars (any can be swept).
-
-    alpha, alpha_decay, alpha_min: the learning rate of episode e is
-    max(alpha alpha_decay^e, alpha_min); likewise epsilon. alpha_neg: the
-    hysteretic learners' rate for negative TD errors. lenient_k,
-    lenient_decay, lenient_t0: the lenient learner's. A learner reads only
-    the fields it needs.
-    """
-
-    alpha: jax.Array
-    alpha_decay: jax.Array
-    alpha_min: jax.Array
-    alpha_neg: jax.Array
-    gamma: jax.Array
-    epsilon: jax.Array
-    epsilon_decay: jax.Array
-    epsilon_min: jax.Array
-    q_init: jax.Array
-    lenient_k: jax.Array
-    lenient_decay: jax.Array
-    lenient_t0: jax.Array
 
 
 class Learner(NamedTuple):
@@ -61,12 +36,17 @@ class Learner(NamedTuple):
         ``delta`` at learning rate ``alpha``, and the new value of the
         learner's extra table at that entry (None when it has none). ``u``
         is a uniform in [0, 1) when ``uniforms`` is 1, else None; ``p`` the
-        :class:`AgentParams`.
+        :class:`~dmarl_jax.agents.params.AgentParams`, which holds the
+        learner's own ``params`` under their keys' names.
       init_extra: ``init_extra(shape, p) -> [N, S, A]`` extra table (e.g.
         temperatures), or None.
       uniforms: random uniforms one agent draws per step (0 or 1).
       rate_keys: the ``agent.*`` config keys whose values the learner uses
         as learning rates (for the float32 bound of the config checks).
+      params: the ``agent.*`` config keys the learner adds
+        (:class:`~dmarl_jax.core.registry.Param`: default, bounds, doc),
+        each a traced float32 field of AgentParams of its name; two
+        learners may declare one key alike.
     """
 
     name: str
@@ -75,6 +55,7 @@ class Learner(NamedTuple):
     init_extra: Callable[..., Any] | None = None
     uniforms: int = 0
     rate_keys: tuple = ("alpha",)
+    params: tuple = ()
 
 
 def plain_update(delta, alpha, extra_sa, u, p):

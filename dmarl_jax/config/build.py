@@ -9,9 +9,9 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax.agents import architectures, learners
-from dmarl_jax.agents.base import AgentParams
+from dmarl_jax.agents.params import AgentParams
 from dmarl_jax.config.schema import SCHEMA, ConfigError
-from dmarl_jax.core import robots
+from dmarl_jax.core import rewards, robots
 from dmarl_jax.core.env import EnvParams, EnvSpec
 from dmarl_jax.core.kinematics import position_single
 from dmarl_jax.core.rewards import RewardParams
@@ -73,7 +73,7 @@ def env_spec(cfg: dict) -> EnvSpec:
         first_quadrant=cfg["env"]["first_quadrant"],
         start=cfg["env"]["start"],
         reward_kind=cfg["reward"]["kind"],
-        # Only the authors' reward reads the elbow joint.
+        # Only a reward that reads the elbow joint needs it within the robot.
         elbow_joint=min(cfg["reward"]["elbow_joint"], n_joints(cfg) - 1),
         max_steps=cfg["env"]["max_steps"],
         kinematics=cfg["env"]["kinematics"],
@@ -153,14 +153,10 @@ def params(cfg: dict, host: bool = False) -> Params:
     lo = robot.lower if e["goal_q_low"] is None else _per_joint(e["goal_q_low"], J)
     hi = robot.upper if e["goal_q_high"] is None else _per_joint(e["goal_q_high"], J)
     goal_z = home_z if e["goal_z"] == "home" else f32(e["goal_z"])
-    pick = lambda k, fallback: rw[k] if rw[k] is not None else rw[fallback]
+    # Every kind's fields (each from its own traced()), then the shaping's.
+    kinds = {field: f32(v) for kind in rewards.KINDS for field, v in kind.traced(rw).items()}
     reward = RewardParams(
-        goal_beta=f32(pick("goal_beta", "beta")), goal_n=f32(pick("goal_n", "n")),
-        step_beta=f32(pick("step_beta", "beta")), step_n=f32(pick("step_n", "n")),
-        step_eps=f32(rw["epsilon"]), elbow_offset=f32(rw["elbow_offset"]),
-        elbow_gain=f32(rw["elbow_gain"]), goal_value=f32(rw["goal_value"]),
-        step_value=f32(rw["step_value"]), fail_value=f32(rw["fail_value"]),
-        shaping_beta=f32(rw["shaping_beta"]), shaping_n=f32(rw["shaping_n"]),
+        **kinds, shaping_beta=f32(rw["shaping_beta"]), shaping_n=f32(rw["shaping_n"]),
         shaping_gamma=f32(ag["gamma"] if rw["shaping_gamma"] is None else rw["shaping_gamma"]),
     )
     env_params = EnvParams(
@@ -173,12 +169,7 @@ def params(cfg: dict, host: bool = False) -> Params:
         goal_phi_low=f32(e["goal_phi_low"]), goal_phi_high=f32(e["goal_phi_high"]),
         goal_z=f32(goal_z), reward=reward,
     )
-    agent = AgentParams(
-        alpha=f32(ag["alpha"]), alpha_decay=f32(ag["alpha_decay"]), alpha_min=f32(ag["alpha_min"]),
-        alpha_neg=f32(ag["alpha_neg"]), gamma=f32(ag["gamma"]), epsilon=f32(ag["epsilon"]),
-        epsilon_decay=f32(ag["epsilon_decay"]), epsilon_min=f32(ag["epsilon_min"]),
-        q_init=f32(ag["q_init"]), lenient_k=f32(ag["lenient_k"]),
-        lenient_decay=f32(ag["lenient_decay"]), lenient_t0=f32(ag["lenient_t0"]),
-    )
+    # One field per traced [agent] key (the learners' own included), of its name.
+    agent = AgentParams(**{field: f32(ag[field]) for field in AgentParams._fields})
     out = Params(env=env_params, agent=agent)
     return out if host else jax.tree.map(jnp.asarray, out)

@@ -19,7 +19,7 @@ import numpy as np
 from dmarl_jax.agents import architectures, learners
 from dmarl_jax.config import build, grids
 from dmarl_jax.config.schema import F32_MAX, SCHEMA, ConfigError, coerce_sections, short
-from dmarl_jax.core import rewards, robots
+from dmarl_jax.core import reward_base, rewards, robots
 
 # Per-config sanity limits (grids.py limits the number of settings, the
 # engine's plan the memory of whole batches).
@@ -295,7 +295,7 @@ def check_structure(cfg: dict, source: str):
             raise ConfigError(f"{source}: robot.lengths has {len(r['lengths'])} entries; the robot has {J} links")
         if any(x <= 0 for x in r["lengths"]):
             raise ConfigError(f"{source}: robot.lengths must be positive, got {r['lengths']}")
-    if cfg["reward"]["kind"] == "authors" and cfg["reward"]["elbow_joint"] >= J:
+    if rewards.get(cfg["reward"]["kind"]).elbow and cfg["reward"]["elbow_joint"] >= J:
         raise ConfigError(f"{source}: reward.elbow_joint is {cfg['reward']['elbow_joint']}; "
                           f"allowed: 0 to {J - 1} for this robot")
 
@@ -474,28 +474,16 @@ def max_distance(cfg: dict):
 
 
 def max_abs_reward(cfg: dict):
-    """An upper bound on |r| of any transition, eq. (4)/(5) evaluated with
-    :func:`max_distance` and the saturation of :func:`rewards.safe_power`."""
+    """An upper bound on |r| of any transition: the reward kind's own bound
+    (:attr:`dmarl_jax.core.reward_base.Reward.max_abs`) at
+    :func:`max_distance`, plus the shaping's."""
     return _max_abs_reward(cfg, max_distance(cfg))
 
 
 def _max_abs_reward(cfg: dict, distance):
     rw = cfg["reward"]
-    kind = rw["kind"]
     d = np.maximum(distance, 1.0)  # d^n <= max(d_max, 1)^n for n >= 0
-    if kind == "discrete":
-        largest = np.maximum(np.maximum(np.abs(rw["goal_value"]), np.abs(rw["step_value"])),
-                             np.abs(rw["fail_value"]))
-        return _value(largest + _shaping_bound(cfg, d))
-    pick = lambda k, fallback: rw[k] if rw[k] is not None else rw[fallback]
-    goal = pick("goal_beta", "beta")  # beta / (1 + d^n) <= beta
-    beta, n = pick("step_beta", "beta"), pick("step_n", "n")
-    log2_mag = np.minimum(np.log2(beta) + n * np.log2(d), rewards.LOG2_MAX_MAGNITUDE)
-    step = 2.0 ** log2_mag + rw["epsilon"]
-    if kind == "authors":
-        # Joint angles stay in [-pi, pi]: |angle| <= 180 degrees.
-        step = step * np.maximum(1.0, rw["elbow_offset"] + rw["elbow_gain"] * 180.0)
-    return _value(np.maximum(goal, step) + _shaping_bound(cfg, d))
+    return _value(rewards.get(rw["kind"]).max_abs(rw, d) + _shaping_bound(cfg, d))
 
 
 def _shaping_bound(cfg: dict, d):
@@ -505,8 +493,7 @@ def _shaping_bound(cfg: dict, d):
     rw = cfg["reward"]
     if not rw["shaping"]:
         return 0.0
-    log2_mag = np.minimum(np.log2(rw["shaping_beta"]) + rw["shaping_n"] * np.log2(d), rewards.LOG2_MAX_MAGNITUDE)
-    return 2.0 * 2.0 ** log2_mag
+    return 2.0 * reward_base.power_bound(rw["shaping_beta"], rw["shaping_n"], d)
 
 
 def q_value_bound(cfg: dict):
@@ -546,13 +533,12 @@ def _numeric_terms(cfg: dict) -> dict:
     inc = float(np.max(np.abs(cfg["actions"]["increments"])))
     step = cfg["actions"]["step"]
     step = max(step) if isinstance(step, list) else step
-    step_beta = None
-    if rw["kind"] != "discrete":
-        step_beta = rw["step_beta"] if rw["step_beta"] is not None else rw["beta"]
+    saturation = rewards.get(rw["kind"]).saturation
+    scale = None if saturation is None else saturation(rw)[1]
     R = _max_abs_reward(cfg, d)
     M = _q_value_bound(cfg, R)
     return {"distance": (d, MAX_DISTANCE, 0.0), "increment": (inc * step, limit, 0.0),
-            "step_beta": (step_beta, 2.0**rewards.LOG2_MAX_MAGNITUDE, 0.0), "reward": (R, limit, _SLACK),
+            "scale": (scale, 2.0**rewards.LOG2_MAX_MAGNITUDE, 0.0), "reward": (R, limit, _SLACK),
             "return": (R * cfg["env"]["max_steps"], limit, _SLACK), "q": (R + 2 * M, limit, _SLACK)}
 
 
@@ -581,16 +567,14 @@ def check_numerics(cfg: dict, source: str = "config"):
         raise ConfigError(f"{source}: actions.increments x actions.step reaches {terms['increment'][0]:.3g}, "
                           f"beyond float32; allowed: at most {F32_MAX / 2:.3g}")
     rw = cfg["reward"]
-    kind = rw["kind"]
-    if fails("step_beta"):
-        # safe_power clips beta * d^n there: a larger beta would be clipped at every distance.
-        key = "reward.step_beta" if rw["step_beta"] is not None else "reward.beta"
-        raise ConfigError(f"{source}: {key} is {terms['step_beta'][0]:.3g}; eq. (5) saturates at 2**115 = "
+    kind = rewards.get(rw["kind"])
+    if fails("scale"):
+        # safe_power clips beta * d^n there: a larger scale would be clipped at every distance.
+        key, value, formula = kind.saturation(rw)
+        raise ConfigError(f"{source}: {key} is {value:.3g}; {formula} saturates at 2**115 = "
                           f"{2.0**rewards.LOG2_MAX_MAGNITUDE:.3g}; allowed: at most that")
     R = terms["reward"][0]
-    keys = ("reward.goal_value/step_value/fail_value" if kind == "discrete" else
-            "reward.beta (goal_beta, step_beta), reward.n (step_n), reward.epsilon"
-            + (", reward.elbow_offset/elbow_gain" if kind == "authors" else ""))
+    keys = kind.magnitude_keys
     if fails("reward"):
         raise ConfigError(f"{source}: rewards could reach {R:.3g} ({keys}), beyond float32's {F32_MAX:.3g}")
     if fails("return"):

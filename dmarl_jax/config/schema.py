@@ -3,9 +3,11 @@ and documentation, and the coercion of raw TOML values to them.
 
 Declarative: no arrays and no JAX code here. The choices of static keys
 that a lower layer implements (robots, reward kinds, goal and start modes,
-angle modes, learners, architectures) are that layer's own name lists;
-everything else a config must satisfy is checked in
-:mod:`dmarl_jax.config.checks`.
+angle modes, learners, architectures, convergence definitions) are that
+layer's own name lists, and the keys a reward kind or a learner adds are
+declared in its own module (:class:`dmarl_jax.core.registry.Param`:
+default, bounds, doc; :func:`declared` makes them Fields); everything else
+a config must satisfy is checked in :mod:`dmarl_jax.config.checks`.
 """
 
 from __future__ import annotations
@@ -18,13 +20,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from dmarl_jax.agents import architectures, learners
+from dmarl_jax.agents import architectures, learners, params as agent_params
 from dmarl_jax.agents.base import TIE_BREAKS
-from dmarl_jax.core import env as env_mod, observations, rewards, robots
+from dmarl_jax.core import convergence, env as env_mod, observations, rewards, robots
+from dmarl_jax.core.registry import Param
 
-#: The episodes-to-convergence definitions of :mod:`dmarl_jax.report.metrics`
-#: (which checks that it implements exactly these), the first the default.
-CONVERGENCE_DEFINITIONS = ("sustained_success", "success_thereafter", "first_streak", "steps_plateau")
 
 class ConfigError(ValueError):
     """A config is invalid; the message names the source, the key and what is
@@ -65,6 +65,12 @@ def _f(kind, default, doc, static=False, choices=None, rng=None):
     if choices:
         allowed = " | ".join(map(str, choices))
     return Field(kind, default, doc, static, choices, check, allowed)
+
+
+def declared(p: Param) -> Field:
+    """The Field of a key a value declares (a reward kind, a learner)."""
+    bounded = p.low != -math.inf or p.high != math.inf
+    return _f(p.kind, p.default, p.doc, p.static, rng=_rng(p.low, p.high, p.low_open, p.high_open) if bounded else None)
 
 
 INF = math.inf
@@ -134,21 +140,12 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "step": _f("floats", 0.01, "increment unit, one number or one per joint", rng=POS),
     },
     "reward": {
-        "kind": _f("str", "continuous", "reward function", static=True, choices=rewards.REWARD_KINDS),
-        "beta": _f("float", 1.0, "eq. (4)/(5) beta, for goal and punishment unless split", rng=POS),
-        "n": _f("float", 2.0, "eq. (4)/(5) exponent n, unless split", rng=_rng(0, 64)),
-        "epsilon": _f("float", 0.0, "eq. (5) constraint term epsilon", rng=NONNEG),
-        "goal_beta": _f("float", None, "eq. (4) beta (default: beta)", rng=POS),
-        "goal_n": _f("float", None, "eq. (4) n (default: n)", rng=_rng(0, 64)),
-        "step_beta": _f("float", None, "eq. (5) beta (default: beta)", rng=POS),
-        "step_n": _f("float", None, "eq. (5) n (default: n)", rng=_rng(0, 64)),
-        "elbow_joint": _f("int", 1, "joint penalised when negative (authors kind)", static=True,
-                          rng=_rng(0, 63)),
-        "elbow_offset": _f("float", 10.0, "authors kind: penalty offset", rng=NONNEG),
-        "elbow_gain": _f("float", 0.1, "authors kind: penalty per degree", rng=NONNEG),
-        "goal_value": _f("float", 1.0, "discrete kind: reward at the goal"),
-        "step_value": _f("float", 0.0, "discrete kind: reward of an ordinary step"),
-        "fail_value": _f("float", -1.0, "discrete kind: reward of the step that hits the limit"),
+        "kind": _f("str", "continuous", "reward function (dmarl_jax/core/rewards/)", static=True,
+                   choices=rewards.NAMES),
+        # Every kind's own keys, as its module declares them.
+        **{key: declared(p) for key, p in rewards.PARAMS.items()},
+        "elbow_joint": _f("int", 1, "joint whose angle a reward reads (the authors kind penalises it when "
+                          "negative)", static=True, rng=_rng(0, 63)),
         "shaping": _f("bool", False, "add potential-based progress shaping gamma_s Phi(d') - Phi(d), "
                       "Phi = -shaping_beta d^shaping_n (Ng et al. 1999)", static=True),
         "shaping_beta": _f("float", 1.0, "shaping: scale of the potential", rng=POS),
@@ -166,22 +163,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
                         "action (MATLAB's max, authors' code)", static=True, choices=TIE_BREAKS),
         "bootstrap_terminal": _f("bool", False, "the TD target at a reached goal adds gamma Q(s', a') "
                                  "(authors' code); default: a termination does not bootstrap", static=True),
-        "alpha": _f("float", 0.3, "learning rate", rng=UNIT_OPEN0),
-        "alpha_decay": _f("float", 1.0, "alpha multiplied by this per episode", rng=UNIT_OPEN0),
-        "alpha_min": _f("float", 0.0, "floor of the alpha schedule", rng=UNIT),
-        "alpha_neg": _f("float", 0.03, "hysteretic: learning rate of negative TD errors", rng=UNIT_OPEN0),
-        "gamma": _f("float", 1.0, "discount", rng=UNIT),
-        "epsilon": _f("float", 0.01, "exploration probability", rng=UNIT),
-        "epsilon_decay": _f("float", 0.99, "epsilon multiplied by this per episode", rng=UNIT_OPEN0),
-        "epsilon_min": _f("float", 0.0, "floor of the epsilon schedule", rng=UNIT),
-        "q_init": _f("float", 0.0, "initial Q value"),
-        "lenient_k": _f("float", 2.0, "lenient: leniency 1 - exp(-k T(s, a))", rng=NONNEG),
-        "lenient_decay": _f("float", 0.995, "lenient: T(s, a) multiplied by this per update", rng=UNIT),
-        "lenient_t0": _f("float", 1.0, "lenient: initial temperature", rng=NONNEG),
+        # alpha, gamma, epsilon, ... and every learner's own keys, as the
+        # agents layer and each learner's module declare them.
+        **{key: declared(p) for key, p in agent_params.PARAMS.items()},
     },
     "metrics": {
-        "definition": _f("str", "sustained_success", "headline episodes-to-convergence definition",
-                         static=True, choices=CONVERGENCE_DEFINITIONS),
+        "definition": _f("str", convergence.DEFAULT_DEFINITION, "headline episodes-to-convergence definition "
+                         "(dmarl_jax/core/convergence.py)", static=True, choices=tuple(convergence.DEFINITIONS)),
     },
 }
 

@@ -52,8 +52,10 @@ class EnvSpec:
       first_quadrant: annulus goals get |x|, |y| (the authors' code).
       start: ``home`` (every episode from the home pose, authors' code) or
         ``continue`` (from where the last episode ended).
-      reward_kind: one of :data:`dmarl_jax.rewards.REWARD_KINDS`.
-      elbow_joint: joint index the ``authors`` reward penalises when < 0.
+      reward_kind: one of :data:`dmarl_jax.core.rewards.NAMES`: the
+        reward and the success rule (:mod:`dmarl_jax.core.rewards`).
+      elbow_joint: joint index whose angle the reward reads (the
+        ``authors`` kind penalises it when < 0).
       max_steps: step limit; reaching it truncates the episode.
       observation: ``indices`` ([J] int32 per-agent states, what the
         tabular learners see) or ``continuous`` (the float32 vector of
@@ -110,7 +112,8 @@ class EnvParams(NamedTuple):
       increments: [A] action multipliers shared by all joints.
       step_size: [J] increment unit per joint: joint j's action k moves it by
         increments[k] * step_size[j].
-      tolerance: success when the distance to the goal is <= tolerance.
+      tolerance: success when the distance to the goal is <= tolerance
+        (and whatever else the reward kind's success rule asks).
       dead_zone: half-width of the zero band of the goal reaching index.
       goal_q_low, goal_q_high: [J] joint box sampled by ``joints`` goals.
       goal_r_low, goal_r_high, goal_phi_low, goal_phi_high, goal_z: the
@@ -291,10 +294,8 @@ class ReachEnv:
             d = params.robot.d + jnp.where(params.robot.prismatic, state.q, 0.0)
             pos = position_from_trig(params.robot, state.trig[:, 0], state.trig[:, 1], d)
         dist = distance(state.goal, pos)
-        reached = dist <= params.tolerance
         q_elbow = state.q[self.spec.elbow_joint]
-        if self.spec.reward_kind == "authors":
-            reached = reached & (q_elbow >= 0)
+        reached = rewards.success(self.spec.reward_kind, dist, params.tolerance, q_elbow)
         truncated = (state.t >= self.spec.max_steps) & ~reached
         r = rewards.reward(self.spec.reward_kind, dist, reached, truncated, q_elbow, params.reward)
         if self.spec.observation == "continuous":
@@ -403,8 +404,8 @@ class ReachEnv:
         return self.get_obs(state, params)
 
     def is_terminated(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
-        """The goal is reached (with the ``authors`` reward, also the elbow
-        joint >= 0)."""
+        """The goal is reached: the reward kind's success rule (within
+        ``tolerance``; with the ``authors`` reward, also the elbow joint >= 0)."""
         return self.evaluate(state, params).terminated
 
     def is_terminal(self, state: EnvState, params: EnvParams) -> jnp.ndarray:

@@ -12,7 +12,8 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax.agents import architectures, learners
-from dmarl_jax.agents.base import TIE_BREAKS, AgentParams, Architecture, Learner
+from dmarl_jax.agents.base import TIE_BREAKS, Architecture, Learner
+from dmarl_jax.agents.params import AgentParams
 from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState, JointTrigTables
 from dmarl_jax.core.rewards import RewardParams
 from dmarl_jax.core.robots import Robot

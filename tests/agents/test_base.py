@@ -11,4 +11,4 @@ def test_plain_update_and_tie_breaks():
     assert float(inc) == pytest.approx(-0.75) and extra == "kept"  # alpha * delta; the extra passes through
     assert base.TIE_BREAKS == ("random", "first")
     assert base.Learner("x", None, None).rate_keys == ("alpha",)
-    assert set(base.AgentParams._fields) >= {"alpha", "alpha_neg", "gamma", "epsilon", "lenient_k"}
+    assert base.Learner("x", None, None).params == ()

@@ -12,6 +12,7 @@ from builders import tiny
 from dmarl_jax import config as C
 from dmarl_jax.config import checks
 from dmarl_jax.config.schema import F32_MAX
+from dmarl_jax.core import rewards
 
 @pytest.mark.parametrize("raw, needle", [
     ({"agent": {"alpah": 0.3}}, "did you mean 'alpha'"),
@@ -22,7 +23,7 @@ from dmarl_jax.config.schema import F32_MAX
     ({"agent": {"epsilon": -0.1}}, "agent.epsilon"),
     ({"reward": {"n": -1.0}}, "reward.n"),
     ({"reward": {"beta": 0.0}}, "reward.beta"),
-    ({"reward": {"kind": "sparse"}}, "allowed: continuous | discrete | authors"),
+    ({"reward": {"kind": "sparse"}}, "allowed: " + " | ".join(rewards.NAMES)),
     ({"robot": {"name": "puma"}}, "robot.name"),
     ({"env": {"max_steps": 0}}, "env.max_steps"),
     ({"agent": {"learner": "ppo"}}, "agent.learner"),

@@ -1,7 +1,10 @@
 """Every config key reaches its own fields of the TrainSpec and Params,
 and no other: one row per key of the schema (and of [sweep]), written out
 by hand, says what changing that key alone must change; every other leaf
-stays bit-identical. A key missing from the table fails the test."""
+stays bit-identical. A key missing from the table fails the test, except
+a key that a reward kind or a learner declares in its own module: without
+a row, it must reach the traced field of its own name and nothing else
+(:func:`declared_rows`)."""
 
 import dataclasses
 
@@ -12,6 +15,8 @@ import pytest
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
 from dmarl_jax.config.schema import SCHEMA
+from dmarl_jax.agents import params as agent_params
+from dmarl_jax.core import rewards
 
 _TASK = {"experiment": {"episodes": 4, "restarts": 2},
          "env": {"max_steps": 25, "tolerance": 3.0, "goal_r_low": 10.0, "goal_r_high": 20.0, "goal_z": 0.0},
@@ -124,6 +129,32 @@ ROWS = {
     "sweep.plot_axes": ({"grid": {"agent.alpha": [0.1, 0.2], "agent.gamma": [0.9, 1.0]},
                          "plot_axes": ["agent.gamma", "agent.alpha"]}, NOTHING, "planar"),
 }
+
+
+def _another_value(field):
+    """A valid value of a float field other than its default."""
+    d = field.default
+    for v in (d * 0.5, d * 2.0, d + 1.0, d - 1.0, 0.5):
+        if v != d and (field.check is None or field.check(v)):
+            return v
+    raise AssertionError(f"no other value for {field}")
+
+
+def declared_rows() -> dict:
+    """Rows of the keys the reward kinds and the learners declare and ROWS
+    leaves out: each reaches the traced field of its own name."""
+    out = {}
+    declared = [("reward", key, rewards.RewardParams, R) for key in rewards.PARAMS]
+    declared += [("agent", key, agent_params.AgentParams, "params.agent.") for key in agent_params.PARAMS]
+    for section, key, fields, prefix in declared:
+        dotted = f"{section}.{key}"
+        if dotted not in ROWS:
+            assert key in fields._fields, f"{dotted} has no row and no traced field of its name"
+            out[dotted] = (_another_value(SCHEMA[section][key]), {prefix + key}, "planar")
+    return out
+
+
+ROWS.update(declared_rows())
 
 
 def leaves(cfg) -> dict:

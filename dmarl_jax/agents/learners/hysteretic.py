@@ -11,6 +11,11 @@ import jax.numpy as jnp
 
 from dmarl_jax.agents.base import Learner
 from dmarl_jax.agents.td import sarsa_target
+from dmarl_jax.core.registry import Param
+
+#: The rate of negative TD errors (``agent.alpha_neg``; hysteretic Q-learning's too).
+ALPHA_NEG = Param("alpha_neg", 0.03, "hysteretic: learning rate of negative TD errors", low=0, high=1,
+                  low_open=True)
 
 
 def hysteretic_update(delta, alpha, extra_sa, u, p):
@@ -20,4 +25,4 @@ def hysteretic_update(delta, alpha, extra_sa, u, p):
 
 
 LEARNER = Learner(name="hysteretic", target=sarsa_target, update=hysteretic_update,
-                  rate_keys=("alpha", "alpha_neg"))
+                  rate_keys=("alpha", "alpha_neg"), params=(ALPHA_NEG,))

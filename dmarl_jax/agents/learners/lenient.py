@@ -10,12 +10,20 @@ entry, forgiven or not; unlike LMRL2, no temperature diffusion to the
 previous state and no leniency-dependent action selection.
 """
 
+import math
+
 import jax.numpy as jnp
 
 from dmarl_jax.agents.base import Learner
 from dmarl_jax.agents.td import max_target
+from dmarl_jax.core.registry import Param
 
 _LOG2_E = 1.4426950408889634
+PARAMS = (
+    Param("lenient_k", 2.0, "lenient: leniency 1 - exp(-k T(s, a))", low=0, high=math.inf),
+    Param("lenient_decay", 0.995, "lenient: T(s, a) multiplied by this per update", low=0, high=1),
+    Param("lenient_t0", 1.0, "lenient: initial temperature", low=0, high=math.inf),
+)
 
 
 def leniency(temperature, k):
@@ -48,4 +56,4 @@ def init_temperatures(shape, p):
 
 
 LEARNER = Learner(name="lenient", target=max_target, update=lenient_update,
-                  init_extra=init_temperatures, uniforms=1)
+                  init_extra=init_temperatures, uniforms=1, params=PARAMS)
