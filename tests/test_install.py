@@ -231,3 +231,23 @@ def test_wheel_installs_and_runs_from_any_folder(tmp_path):
                 cwd=project)
     assert files.stdout.splitlines()[0] == "MIT"
     assert "dmarl_jax/py.typed" in files.stdout and "licenses/LICENSE" in files.stdout
+
+    # dmarl_jax.make, gymnax's wrappers, and Gymnasium's registration and checker, from the installed wheel.
+    ecosystem = "\n".join([
+        "import jax, dmarl_jax",
+        "from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper",
+        "env, p = dmarl_jax.make('paper_scara', observation={'kind': 'continuous'})",
+        "w = LogWrapper(FlattenObservationWrapper(env))",
+        "obs, st = w.reset(jax.random.key(0), p)",
+        "a = env.action_space(p).sample(jax.random.key(1))",
+        "obs, st, r, term, trunc, info = w.step(jax.random.key(2), st, a, p)",
+        "import gymnasium, dmarl_jax.interop.gymnasium_env",
+        "from gymnasium.utils.env_checker import check_env",
+        "e = gymnasium.make('dmarl_jax/paper_scara-v0')",
+        "check_env(e.unwrapped)",
+        "print(env.name, obs.shape[0], e.spec.id, dmarl_jax.__file__)",
+    ])
+    p = run([python, "-W", "error", "-c", ecosystem], cwd=project, timeout=300)
+    name, n_obs, env_id, module = p.stdout.split()
+    assert (name, n_obs, env_id) == ("paper_scara", "17", "dmarl_jax/paper_scara-v0")
+    assert Path(module).resolve().is_relative_to(venv.resolve())
