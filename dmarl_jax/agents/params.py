@@ -10,10 +10,10 @@ from __future__ import annotations
 import math
 
 from dmarl_jax.agents import learners
-from dmarl_jax.core.registry import Param, merged, traced_tuple
+from dmarl_jax.core.registry import Bounds, Param, merged, traced_tuple
 
-_UNIT = {"low": 0, "high": 1}
-_UNIT_OPEN0 = {"low": 0, "high": 1, "low_open": True}
+_UNIT: Bounds = {"low": 0, "high": 1}
+_UNIT_OPEN0: Bounds = {"low": 0, "high": 1, "low_open": True}
 #: The keys every learner reads.
 COMMON = (
     Param("alpha", 0.3, "learning rate", **_UNIT_OPEN0),

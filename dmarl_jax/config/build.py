@@ -161,7 +161,7 @@ def params(cfg: dict, host: bool = False) -> Params:
     )
     env_params = EnvParams(
         robot=robot,
-        increments=np.atleast_1d(cfg["actions"]["increments"]).astype(np.float32),
+        increments=f32(np.atleast_1d(cfg["actions"]["increments"])),
         step_size=_per_joint(cfg["actions"]["step"], J),
         tolerance=f32(e["tolerance"]), dead_zone=f32(cfg["observation"]["dead_zone"]),
         goal_q_low=lo, goal_q_high=hi,

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from dmarl_jax.core.robots import Robot
 
 
-def _over_leading_axes(fn, robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+def _over_leading_axes(fn, robot: Robot, q: ArrayLike) -> jnp.ndarray:
     """Applies ``fn(robot, q[J])`` to q [..., J] by flattening and vmapping, so
     per-joint robot fields [J] never broadcast implicitly against a batch."""
     q = jnp.asarray(q, jnp.float32)
@@ -82,7 +85,7 @@ def forward_kinematics(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
     return _over_leading_axes(lambda r, x: _link_transforms_single(r, x)[-1], robot, q)
 
 
-def end_effector_position(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
+def end_effector_position(robot: Robot, q: ArrayLike) -> jnp.ndarray:
     """[..., 3] end-effector position; see :func:`position_single`."""
     return _over_leading_axes(position_single, robot, q)
 
@@ -107,18 +110,19 @@ def position_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.nd
     and its d_i [J] (:func:`joint_trig` gives the pair of a pose; the
     ``rotated`` kinematics carry it from step to step)."""
     ca, sa = jnp.cos(robot.alpha), jnp.sin(robot.alpha)
-    R = None
-    p = None
-    for i in range(robot.n_joints):
+
+    def link(i: int) -> tuple[tuple[tuple[Any, ...], ...], tuple[Any, ...]]:
         c, s = ct[..., i], st[..., i]
         # Columns of R_i = Rz(theta) Rx(alpha) and its offset p_i.
         Ri = ((c, -s * ca[i], s * sa[i]),
               (s, c * ca[i], -c * sa[i]),
               (0.0, sa[i], ca[i]))
         pi = (robot.a[i] * c, robot.a[i] * s, d[..., i])
-        if R is None:
-            R, p = Ri, pi
-            continue
+        return Ri, pi
+
+    R, p = link(0)
+    for i in range(1, robot.n_joints):
+        Ri, pi = link(i)
         p = tuple(p[r] + R[r][0] * pi[0] + R[r][1] * pi[1] + R[r][2] * pi[2] for r in range(3))
         if i + 1 < robot.n_joints:
             R = tuple(tuple(R[r][0] * Ri[0][k] + R[r][1] * Ri[1][k] + R[r][2] * Ri[2][k]

@@ -16,7 +16,7 @@ import dataclasses
 import importlib
 import math
 import pkgutil
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -80,6 +80,16 @@ class Param:
     static: bool = False
 
 
+class Bounds(TypedDict, total=False):
+    """Keyword arguments of :class:`Param` a module shares between its keys
+    (``Param(key, default, doc, **bounds)``)."""
+
+    low: float
+    high: float
+    low_open: bool
+    high_open: bool
+
+
 def merged(groups) -> dict[str, Param]:
     """{key: Param} of several values' declarations, in order of first
     declaration; a key two values declare must be declared alike (two
@@ -111,7 +121,9 @@ def traced_tuple(name: str, module: str, fields: dict[str, float], doc: str):
       fields: {field: default}, in order.
       doc: its docstring.
     """
-    cls = collections.namedtuple(name, tuple(fields), defaults=tuple(np.float32(v) for v in fields.values()),
-                                 module=module)
+    # Through a plain name: mypy special-cases a direct namedtuple call and needs a literal name and
+    # fields, which these are not; the function's own type (a tuple class) is all there is to know.
+    make = collections.namedtuple
+    cls = make(name, tuple(fields), defaults=tuple(np.float32(v) for v in fields.values()), module=module)
     cls.__doc__ = doc
     return cls

@@ -82,8 +82,10 @@ class Controller:
                                       f"it is (remove it or choose another name)")
         info = {f"info.{k}": np.asarray(v) for k, v in self.info.items()}
         buf = io.BytesIO()
+        # numpy's stub gives savez_compressed a keyword allow_pickle: bool beside **kwds, and mypy matches
+        # an unpacked dict of arrays against it too (no "info." key can be allow_pickle).
         np.savez_compressed(buf, format=np.asarray(FORMAT), config=np.asarray(C.dumps(self.cfg)),
-                            q_tables=np.asarray(self.q_tables, np.float32), **info)
+                            q_tables=np.asarray(self.q_tables, np.float32), **info)  # type: ignore[arg-type]
         path.parent.mkdir(parents=True, exist_ok=True)
         files.atomic_write_bytes(path, buf.getvalue())
         return path

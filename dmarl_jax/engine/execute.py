@@ -253,7 +253,7 @@ def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable
 def assemble(e: ExperimentPlan, store, plan_id: str, compile_s: float = 0.0) -> ExperimentResult:
     """An experiment's [S, R, ...] arrays from its stored chunks."""
     S, R = len(e.configs), e.cfg["experiment"]["restarts"]
-    per_setting: list[dict | None] = [None] * S
+    per_setting: dict[int, dict] = {}
     run_s = 0.0
     for g in e.groups:
         parts = []
@@ -268,13 +268,14 @@ def assemble(e: ExperimentPlan, store, plan_id: str, compile_s: float = 0.0) -> 
         flat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
         for j, i in enumerate(g.settings):
             per_setting[i] = {k: v[j * R:(j + 1) * R] for k, v in flat.items()}
+    rows = [per_setting[i] for i in range(S)]  # every setting is in one group
     arrays = {}
-    for k in per_setting[0]:
+    for k in rows[0]:
         # Groups of other static shapes (e.g. other bins) may have other
         # trailing shapes; only arrays of one shape stack across settings.
-        shapes = {v[k].shape for v in per_setting}
+        shapes = {v[k].shape for v in rows}
         if len(shapes) == 1:
-            arrays[k] = np.stack([v[k] for v in per_setting])
+            arrays[k] = np.stack([v[k] for v in rows])
     if not e.return_q:
         arrays.pop("q_tables", None)
     if not e.trace_episodes:

@@ -15,6 +15,7 @@ import difflib
 import re
 import tomllib
 from pathlib import Path
+from typing import overload
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
@@ -67,6 +68,14 @@ def manifest(p: Plan, texts: list[str], code: str | None = None) -> dict:
         "estimate": p.estimate,
         "shard": shard_text(p.experiments[0].shard) if p.experiments else None,
     }
+
+
+@overload
+def shard_text(shard: tuple) -> str: ...
+@overload
+def shard_text(shard: None) -> None: ...
+@overload
+def shard_text(shard: tuple | None) -> str | None: ...
 
 
 def shard_text(shard: tuple | None) -> str | None:

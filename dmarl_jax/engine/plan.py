@@ -331,6 +331,7 @@ def _shard_settings(cfg: dict, shard: tuple | None, report: Callable) -> tuple[l
     """
     overrides, configs = setting_configs(cfg, shard, report)
     if not overrides:
+        assert shard is not None, "a validated sweep holds at least one setting; only a shard can hold none"
         raise PlanError(f"{cfg['experiment']['name']}: shard {shard[0]}/{shard[1]} holds none of its "
                         f"{grids.count(cfg)} settings; allowed: at most {grids.count(cfg)} shards")
     return overrides, configs

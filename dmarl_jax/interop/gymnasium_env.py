@@ -34,7 +34,7 @@ end episodes earlier.
 from __future__ import annotations
 
 import functools
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, NamedTuple
 
 import gymnasium
 import jax
@@ -230,7 +230,9 @@ class ReachGymEnv(gymnasium.Env):
     ``terminated`` after a step).
     """
 
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    # An instance attribute, as gymnasium.Env declares it (gymnasium.make reads the class's; __init__
+    # gives each instance its own copy).
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
 
     def __init__(self, name_or_path=None, *, gymnax_env: ReachEnv | None = None,
                  env_params: EnvParams | None = None, render_mode: str | None = None,
@@ -324,7 +326,8 @@ class ReachVectorEnv(VectorEnv):
     g}`` with g [3] or [B, 3] sets the goals.
     """
 
-    metadata: ClassVar[dict] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
+    # An instance attribute, as VectorEnv declares it; __init__ gives each instance its own copy.
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
 
     def __init__(self, name_or_path=None, num_envs: int = 1, *, gymnax_env: ReachEnv | None = None,
                  env_params: EnvParams | None = None, max_episode_steps: int | None = None,
@@ -363,7 +366,7 @@ class ReachVectorEnv(VectorEnv):
         B = self.num_envs
         if seed is None or isinstance(seed, (int, np.integer)):
             super().reset(seed=None if seed is None else int(seed))
-            seeds = [None] * B if seed is None else [int(seed) + i for i in range(B)]
+            seeds: list[int | None] = [None] * B if seed is None else [int(seed) + i for i in range(B)]
         else:
             seeds = list(seed)
             if len(seeds) != B:
@@ -407,7 +410,7 @@ class ReachVectorEnv(VectorEnv):
         """Gymnasium's batched info: each key's [B] array with its ``_key``
         mask; lanes outside ``mask`` zeroed (as in ``final_info``)."""
         mask = np.ones(self.num_envs, bool) if mask is None else mask
-        arrays = {"distance": np.asarray(info["distance"], np.float64),
+        arrays: dict[str, np.ndarray] = {"distance": np.asarray(info["distance"], np.float64),
                   "pos": np.asarray(info["pos"], np.float32),
                   "is_success": np.asarray(info["is_success"], bool)}
         out = {}

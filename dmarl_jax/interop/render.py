@@ -21,7 +21,7 @@ def arm_image(robot, q: np.ndarray, goal: np.ndarray, tolerance: float, title: s
     planar = bool(np.all(np.asarray(robot.alpha) == 0) and not np.any(np.asarray(robot.prismatic)))
     views = [(0, 1, "x", "y")] if planar else [(0, 1, "x", "y"), (0, 2, "x", "z")]
     fig = Figure(figsize=(3.2 * len(views), 3.2), dpi=80, layout="constrained")
-    FigureCanvasAgg(fig)
+    canvas = FigureCanvasAgg(fig)
     reach = 1.1 * max(reach_bound(robot), 1e-6)
     for n, (i, j, xi, xj) in enumerate(views):
         ax = fig.add_subplot(1, len(views), n + 1)
@@ -35,8 +35,8 @@ def arm_image(robot, q: np.ndarray, goal: np.ndarray, tolerance: float, title: s
         ax.set_xlabel(xi)
         ax.set_ylabel(xj)
     fig.suptitle(title)
-    fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def _goal_circle(center, radius):

@@ -11,6 +11,8 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+# mpl_toolkits ships without a py.typed marker (matplotlib's own stubs name its Axes3D).
+from mpl_toolkits.mplot3d import Axes3D  # type: ignore[import-untyped]
 
 from dmarl_jax.core import kinematics
 from dmarl_jax.core.robots import Robot
@@ -58,6 +60,7 @@ def animate_arm(robot: Robot, paths, goals, out_path, *, tolerance: float | None
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
     else:
+        assert isinstance(ax, Axes3D)  # projection="3d"
         ax.set_zlim(lo[2], hi[2])
         ax.set_zlabel("z")
         ax.view_init(elev=30, azim=-65)
@@ -72,7 +75,7 @@ def animate_arm(robot: Robot, paths, goals, out_path, *, tolerance: float | None
     circle = None
     if planar and tolerance:
         circle = ax.add_patch(Circle(goals[0, :2], tolerance, fill=False, color="tab:red", ls="--"))
-    starts = {}
+    starts: dict[int, int] = {}
     for k, (i, _) in enumerate(seq):
         starts.setdefault(i, k)
 

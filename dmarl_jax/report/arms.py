@@ -6,6 +6,7 @@ and 10)."""
 from __future__ import annotations
 
 import numpy as np
+import jax.numpy as jnp
 from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 
@@ -59,7 +60,7 @@ def planar_reach(robot: Robot) -> float:
     """The radius of a planar arm's workspace in its plane: the reach bound
     of the chain without its offsets d, which lie along z, out of the
     plane."""
-    return robots.reach_bound(robot._replace(d=np.zeros(np.shape(robot.d), np.float32)))
+    return robots.reach_bound(robot._replace(d=jnp.zeros(jnp.shape(robot.d), jnp.float32)))
 
 
 def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None = None,

@@ -98,8 +98,8 @@ def episode_table(results, definition: str | None = None) -> dict[str, np.ndarra
              for name, overrides, arrays, own in _experiments(results)]
     swept = _union(p["swept"] for p in parts)
     measures = _union(p["measures"] for p in parts)
-    counts = [np.full(len(p["overrides"]), p["per_setting"], np.int64) for p in parts]
-    counts = np.concatenate(counts) if counts else np.zeros(0, np.int64)
+    per_part = [np.full(len(p["overrides"]), p["per_setting"], np.int64) for p in parts]
+    counts = np.concatenate(per_part) if per_part else np.zeros(0, np.int64)
     table = {
         "experiment": _strings([np.full(p["rows"], p["name"]) for p in parts]),
         "setting": _concat([p["setting"] for p in parts], np.int64),
@@ -145,7 +145,7 @@ def _from_store(loaded: dict):
         owner = max((n for n in names if k.startswith(f"{n}.")), key=len, default=None)
         if owner is not None:
             arrays[owner][k[len(owner) + 1:]] = v
-    heads = {}
+    heads: dict = {}
     for row in loaded.get("summary") or []:
         heads.setdefault(row.get("experiment"), row.get("definition"))
     return [(e["name"], list(e.get("settings", [{}])), arrays[e["name"]],

@@ -5,7 +5,8 @@ few settings."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -38,7 +39,8 @@ def sweep_matrix(stats: Sequence[dict], overrides: Sequence[dict], x_key: str, y
     for s, o in zip(stats, overrides):
         key = (ys.index(label(o.get(y_key))) if y_key else 0, xs.index(label(o.get(x_key))))
         cells.setdefault(key, []).append(float(s[statistic]))
-    fn = {"min": np.nanmin, "max": np.nanmax, "mean": np.nanmean}[reduce]
+    reducers: dict[str, Callable[[list[float]], Any]] = {"min": np.nanmin, "max": np.nanmax, "mean": np.nanmean}
+    fn = reducers[reduce]
     out = np.full((len(ys), len(xs)), np.nan)
     for (i, j), v in cells.items():
         if not np.all(np.isnan(v)):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import jax
 import jax.numpy as jnp
 
@@ -28,14 +29,15 @@ class Reach(NamedTuple):
     steps: int32 steps taken; success: goal reached within the step limit;
     final_distance: distance to the goal at the end; q_final: [J] final
     pose; path: [max_steps + 1, J] joint path, NaN after the end (empty
-    unless recorded).
+    unless recorded). jax arrays as :func:`rollouts` returns them, numpy
+    arrays as :mod:`dmarl_jax.engine.controller` does.
     """
 
-    steps: jnp.ndarray
-    success: jnp.ndarray
-    final_distance: jnp.ndarray
-    q_final: jnp.ndarray
-    path: jnp.ndarray
+    steps: jax.Array | np.ndarray
+    success: jax.Array | np.ndarray
+    final_distance: jax.Array | np.ndarray
+    q_final: jax.Array | np.ndarray
+    path: jax.Array | np.ndarray
 
 
 def reach_bytes(spec: TrainSpec, record: bool = False) -> int:

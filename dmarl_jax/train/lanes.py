@@ -8,6 +8,8 @@ sweep engine compiles it per static group); ``make_train(spec)`` is one run.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import jax
 import jax.numpy as jnp
 
@@ -35,8 +37,7 @@ def make_lane_step(spec: TrainSpec):
     :func:`params_layout` convert from the batch-first layout of
     ``jax.vmap(make_init(spec))``); the other fields have it first.
     """
-    state_axes = RunState(**{f: -1 for f in _LANES_LAST}, **{
-        f: 0 for f in RunState._fields if f not in _LANES_LAST})
+    state_axes = RunState._make(-1 if f in _LANES_LAST else 0 for f in RunState._fields)
     return jax.vmap(make_step(spec), in_axes=(state_axes, -1), out_axes=state_axes)
 
 
@@ -80,7 +81,7 @@ def auto_lanes(n_runs: int, platform: str, n_devices: int) -> int | None:
     return CPU_LANES
 
 
-def lanes_for(n_runs: int, lanes: int | None | str = "auto") -> int | None:
+def lanes_for(n_runs: int, lanes: int | Literal["auto"] | None = "auto") -> int | None:
     """The lanes :func:`make_train_batch` runs ``n_runs`` runs on in this
     process (its ``lanes`` argument resolved): None for one lane per run,
     else at least 2 and fewer than ``n_runs``."""
@@ -88,7 +89,7 @@ def lanes_for(n_runs: int, lanes: int | None | str = "auto") -> int | None:
     return None if L is None or L >= n_runs else max(int(L), 2)
 
 
-def make_train_batch(spec: TrainSpec, lanes: int | None | str = "auto"):
+def make_train_batch(spec: TrainSpec, lanes: int | Literal["auto"] | None = "auto"):
     """Returns ``train_batch(keys [N], params [N, ...]) -> TrainResult [N]``.
 
     Runs advance one step per iteration of a single ``while_loop``, on

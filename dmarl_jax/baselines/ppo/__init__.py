@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
@@ -241,7 +241,9 @@ def make_train(env: ReachEnv, env_params: EnvParams, config: PPOConfig):
     step_env = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
     def loss_fn(params, mb: Transition, adv, target, h: Hyper):
-        logits, value = net.apply(params, mb.obs)
+        # Without ``mutable``, apply returns __call__'s (logits, value) alone; flax types it for
+        # either case (with ``mutable``: (output, updated collections)).
+        logits, value = cast(tuple[jax.Array, jax.Array], net.apply(params, mb.obs))
         ratio = jnp.exp(log_prob(logits, mb.action) - mb.log_prob)
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - h.clip_eps, 1 + h.clip_eps) * adv)

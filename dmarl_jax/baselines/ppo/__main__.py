@@ -48,6 +48,8 @@ def parse_args(argv):
 
 
 def _value(field: dataclasses.Field, text: str):
+    # Every PPOConfig field has a plain default, whose type parses the text.
+    assert field.default is not dataclasses.MISSING, field.name
     kind = type(field.default)
     if kind is bool:
         if text.lower() not in ("true", "false"):

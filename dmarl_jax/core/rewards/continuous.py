@@ -12,11 +12,11 @@ import math
 import numpy as np
 import jax.numpy as jnp
 
-from dmarl_jax.core.registry import Param
+from dmarl_jax.core.registry import Bounds, Param
 from dmarl_jax.core.reward_base import Reward, power_bound, safe_power
 
-_N = {"low": 0, "high": 64}
-_POS = {"low": 0, "high": math.inf, "low_open": True}
+_N: Bounds = {"low": 0, "high": 64}
+_POS: Bounds = {"low": 0, "high": math.inf, "low_open": True}
 PARAMS = (
     Param("beta", 1.0, "eq. (4)/(5) beta, for goal and punishment unless split", **_POS),
     Param("n", 2.0, "eq. (4)/(5) exponent n, unless split", **_N),

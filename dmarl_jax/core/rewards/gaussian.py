@@ -17,10 +17,10 @@ import math
 import numpy as np
 import jax.numpy as jnp
 
-from dmarl_jax.core.registry import Param
+from dmarl_jax.core.registry import Bounds, Param
 from dmarl_jax.core.reward_base import LOG2_E, Reward
 
-_POS = {"low": 0, "high": math.inf, "low_open": True}
+_POS: Bounds = {"low": 0, "high": math.inf, "low_open": True}
 PARAMS = (
     Param("gaussian_beta", 1.0, "gaussian kind: beta of beta exp(-d^2 / sigma^2), the reward at the goal", **_POS),
     Param("gaussian_sigma", 1.0, "gaussian kind: sigma, the distance where the reward falls to beta / e", **_POS),
