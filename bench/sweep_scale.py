@@ -159,7 +159,8 @@ def main(argv=None):
                          f"(run time x {scale:.3g})" if scale > 1.001 else "")
                 print(f"devices {r['devices']}, chunk_runs {r['chunk']} ({r['chunks']} chunks; one lane per run "
                       f"would keep {r['used']:.0%} of slots busy): "
-                      f"wall {r['wall_s']:.1f} s (CPU {r['cpu_s']:.1f} s), compile {r['compile_s']:.1f} s, run {r['run_s']:.1f} s, "
+                      f"wall {r['wall_s']:.1f} s (CPU {r['cpu_s']:.1f} s), compile {r['compile_s']:.1f} s, "
+                      f"run {r['run_s']:.1f} s, "
                       f"{r['runs'] / r['run_s']:.0f} runs/s, {r['run_steps'] / r['run_s']:.3g} run-steps/s"
                       f"{extra}", flush=True)
         if len(rows) > 1:

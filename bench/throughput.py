@@ -15,16 +15,28 @@ count):
   extrapolated per run-step (its rate does not depend on B);
 * peer (c) ``bench/peers/numba_loop.py``: one run at a time compiled with
   Numba's ``@njit``, on one core, and the same loop over the runs with
-  ``prange`` on every core (compile excluded). Numba is a bench extra
-  (``pip install -e ".[bench]"``); without it this peer is skipped.
+  ``prange`` on every core; general (learner, reward and robot chosen at
+  run time);
+* peer (d) ``bench/peers/numba_specialised.py``: the same, one kernel per
+  paper protocol with the config's numbers compiled in (what a researcher
+  who writes the loop for one protocol gets); ``speedup_vs_numba`` is
+  against this peer on one core.
+
+The Numba peers' compile time (their first call, on two runs) is reported
+apart and excluded from their rates. Numba is a bench extra
+(``pip install -e ".[bench]"``); without it peers (c) and (d) are skipped.
 
 A run-step is one environment step of one run (reset iterations are not
 counted); agent-steps are run-steps x joints. Each peer gives the library's
 per-episode results when fed the same random draws (tests/test_peers.py).
 It also reports where the library's throughput saturates in B, the lane
 count (``make_train_batch(lanes=...)``), 1 vs 2 virtual CPU devices (in
-subprocesses), and peak memory. It prints figures; it asserts nothing.
-The last line is machine-readable.
+subprocesses), and peak memory. ``--repeats R`` (R > 1) adds R rounds
+at B = 1,000 that time the library, peer (d) and peer (c) in turn, one
+core each, and takes the headline ratios as the medians of the rounds'
+ratios (on a machine whose speed drifts, alternating keeps each ratio's
+programs under the same conditions). It prints figures; it asserts
+nothing. The last line is machine-readable.
 """
 
 from __future__ import annotations
@@ -42,17 +54,17 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import numpy as np  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
-from dmarl_jax import config as C, train  # noqa: E402
 from bench.peers import numpy_batch, python_loop  # noqa: E402
+from dmarl_jax import config as C, train  # noqa: E402
 
 try:
-    from bench.peers import numba_loop  # noqa: E402
+    from bench.peers import numba_loop, numba_specialised
 except ImportError:  # numba is a bench extra
-    numba_loop = None
+    numba_loop = numba_specialised = None
 
 CONFIGS = {"planar": "paper_planar.toml", "scara": "paper_scara.toml"}
 
@@ -69,17 +81,29 @@ def batch_inputs(cfg, B, seed=0):
     return keys, jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), p)
 
 
-def time_library(cfg, B, lanes="auto"):
-    """(compile s, run s, run-steps, result) of one jitted batch of B runs."""
+def compile_library(cfg, B, lanes="auto"):
+    """(compile s, a function that runs the compiled batch of B runs once
+    and returns (run s, result))."""
     spec = C.train_spec(cfg)
     keys, pb = batch_inputs(cfg, B)
     fn = jax.jit(train.make_train_batch(spec, lanes=lanes))
     t0 = time.perf_counter()
     exe = fn.lower(keys, pb).compile()
-    t1 = time.perf_counter()
-    out = jax.block_until_ready(exe(keys, pb))
-    t2 = time.perf_counter()
-    return t1 - t0, t2 - t1, int(np.asarray(out.total_steps).sum()), out
+    compile_s = time.perf_counter() - t0
+
+    def run():
+        t1 = time.perf_counter()
+        out = jax.block_until_ready(exe(keys, pb))
+        return time.perf_counter() - t1, out
+
+    return compile_s, run
+
+
+def time_library(cfg, B, lanes="auto"):
+    """(compile s, run s, run-steps, result) of one jitted batch of B runs."""
+    comp, run = compile_library(cfg, B, lanes)
+    run_s, out = run()
+    return comp, run_s, int(np.asarray(out.total_steps).sum()), out
 
 
 def time_peer(peer_class, cfg, runs):
@@ -92,15 +116,58 @@ def time_peer(peer_class, cfg, runs):
     return time.perf_counter() - t0, int(out.total_steps.sum()), out
 
 
-def time_numba(cfg, runs, parallel=False):
-    """(seconds, run-steps) of the Numba peer on the library's first ``runs``
-    run keys, after a compile on two runs (compile excluded)."""
+def numba_peer(kind: str, cfg):
+    """Peer (c), ``general``, or peer (d), ``specialised``, for ``cfg``."""
+    return numba_loop.NumbaPeer(cfg) if kind == "general" else numba_specialised.SpecialisedPeer(cfg)
+
+
+def time_numba(cfg, runs, parallel=False, kind="general"):
+    """(seconds, run-steps, compile seconds) of a Numba peer on the
+    library's first ``runs`` run keys. Compile seconds: its first call, on
+    two runs (0 where this process compiled it already); excluded from the
+    seconds."""
     kd = np.asarray(jax.random.key_data(jax.random.split(jax.random.key(0), runs)), np.uint32)
-    peer = numba_loop.NumbaPeer(cfg)
+    peer = numba_peer(kind, cfg)
+    t0 = time.perf_counter()
     peer.run(kd[:2], parallel=parallel)
+    compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     out = peer.run(kd, parallel=parallel)
-    return time.perf_counter() - t0, int(out.total_steps.sum())
+    return time.perf_counter() - t0, int(out.total_steps.sum()), compile_s
+
+
+def alternate(cfg, B, lanes, repeats):
+    """Rounds of (library, specialised, general) at B runs, each program
+    timed once per round, one core for the peers (all compiled before the
+    first round).
+
+    Returns:
+      ([repeats, 3] run-steps/s, the three programs' last results).
+    """
+    kd = np.asarray(jax.random.key_data(jax.random.split(jax.random.key(0), B)), np.uint32)
+    _, lib_run = compile_library(cfg, B, lanes)
+    peers = [numba_peer(kind, cfg) for kind in ("specialised", "general")]
+    for peer in peers:
+        peer.run(kd[:2])
+    rounds = []
+    for _ in range(repeats):
+        run_s, out = lib_run()
+        rates, results = [int(np.asarray(out.total_steps).sum()) / run_s], [out]
+        for peer in peers:
+            t0 = time.perf_counter()
+            res = peer.run(kd)
+            rates.append(int(res.total_steps.sum()) / (time.perf_counter() - t0))
+            results.append(res)
+        rounds.append(rates)
+    return np.asarray(rounds), results
+
+
+def learning_statistics(res) -> str:
+    """Mean steps per episode, first and last 10 episodes, and the success
+    rate of the last 10, over a result's runs."""
+    steps, success = np.asarray(res.steps), np.asarray(res.success)
+    return (f"steps/episode {steps[:, :10].mean():.1f} first 10, {steps[:, -10:].mean():.1f} last 10; "
+            f"success {success[:, -10:].mean():.1%} last 10")
 
 
 def devices_subprocess(robot: str, B: int, n_devices: int, lanes, kinematics: str = "exact") -> dict:
@@ -129,7 +196,7 @@ print(json.dumps(dict(devices=len(jax.devices()), compile_s=t1 - t0, run_s=t2 - 
 """
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}",
                JAX_PLATFORMS="cpu")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False,
                        timeout=900)
     if p.returncode != 0:
         return {"devices": n_devices, "error": p.stderr.strip().splitlines()[-1:]}
@@ -155,6 +222,9 @@ def main(argv=None) -> int:
     ap.add_argument("--loop-runs", type=int, default=3)
     ap.add_argument("--kinematics", choices=["exact", "rotated"], default="exact",
                     help="the library's env.kinematics (the peers compute exact kinematics)")
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="rounds of library / specialised / general Numba at B = 1,000, alternated; the "
+                         "headline ratios are the rounds' medians (default 1: no rounds, the table's ratios)")
     args = ap.parse_args(argv)
     robots = args.robots or (["planar"] if args.quick else ["planar", "scara"])
     batches = args.batch or ([30, 1000] if args.quick else [1, 30, 1000, 10000])
@@ -163,6 +233,8 @@ def main(argv=None) -> int:
     print(f"library kinematics: {args.kinematics}")
     print("run-steps/s = environment steps of all runs / run seconds (compile excluded)\n")
     headline, numpy_rate, numba_rate = {}, {}, {}
+    labels = {"general": "peer (c) numba general", "specialised": "peer (d) numba specialised"}
+    nan = float("nan")
     for robot in robots:
         cfg = load(robot, args.kinematics)
         J = C.train_spec(cfg).env.n_joints
@@ -170,20 +242,27 @@ def main(argv=None) -> int:
         loop_rate = loop_steps / loop_s
         print(f"[{robot}] peer (b) python_loop: {loop_rate:,.0f} run-steps/s "
               f"({args.loop_runs} runs, {loop_s:.1f} s)")
-        nb_rate = float("nan")
         if numba_loop is None:
-            print(f"[{robot}] peer (c) numba: not installed (pip install -e \".[bench]\"); skipped")
+            print(f"[{robot}] peers (c), (d) numba: not installed (pip install -e \".[bench]\"); skipped")
         else:
-            for parallel in (False, True):
-                nb_s, nb_steps = time_numba(cfg, 1000, parallel)
-                rate_c = nb_steps / nb_s
-                print(f"[{robot}] peer (c) numba {'prange, every core' if parallel else '@njit, one core'}: "
-                      f"{rate_c:,.0f} run-steps/s ({1e9 / rate_c:.0f} ns per run-step; 1,000 runs, {nb_s:.2f} s)")
-                numba_rate[(robot, parallel)] = rate_c
-            nb_rate = numba_rate[(robot, False)]
+            for kind in ("general", "specialised"):
+                for parallel in (False, True):
+                    try:
+                        nb_s, nb_steps, nb_compile = time_numba(cfg, 1000, parallel, kind)
+                    except NotImplementedError as e:
+                        print(f"[{robot}] {labels[kind]}: {e}; skipped")
+                        break
+                    rate_c = nb_steps / nb_s
+                    print(f"[{robot}] {labels[kind]} {'prange, every core' if parallel else '@njit, one core'}: "
+                          f"{rate_c:,.0f} run-steps/s ({1e9 / rate_c:.0f} ns per run-step; 1,000 runs, "
+                          f"{nb_s:.2f} s; compile {nb_compile:.2f} s apart)")
+                    numba_rate[(robot, kind, parallel)] = rate_c
+        nb_spec = numba_rate.get((robot, "specialised", False), nan)
+        nb_gen = numba_rate.get((robot, "general", False), nan)
         hdr = (f"{'B':>6} {'lanes':>6} {'compile s':>9} {'run s':>8} {'run-steps/s':>13} "
                f"{'agent-steps/s':>14} {'numpy s':>8} {'numpy/s':>12} {'x numpy':>8} {'x loop':>8} {'x numba':>8} "
-               f"identical runs")
+               f"{'x nb gen':>8} identical runs")
+        print("x numba: against peer (d), specialised, one core; x nb gen: peer (c), general, one core")
         print(hdr)
         for B in batches:
             lanes = args.lanes if args.lanes else "auto"
@@ -195,13 +274,33 @@ def main(argv=None) -> int:
                 np_rate = np_steps / np_s
                 same = same_results(lib, peer)
             else:
-                np_s, np_rate, same = float("nan"), float("nan"), None
+                np_s, np_rate, same = nan, nan, None
             print(f"{B:>6} {shown:>6} {comp:>9.2f} {run:>8.2f} {rate:>13,.0f} {rate * J:>14,.0f} "
                   f"{np_s:>8.2f} {np_rate:>12,.0f} {rate / np_rate:>8.1f} {rate / loop_rate:>8.0f} "
-                  f"{rate / nb_rate:>8.2f} {'-' if same is None else f'{same:.0%}'}")
-            headline[(robot, B)] = (rate, rate / np_rate, rate / loop_rate, rate / nb_rate)
+                  f"{rate / nb_spec:>8.2f} {rate / nb_gen:>8.2f} {'-' if same is None else f'{same:.0%}'}")
+            headline[(robot, B)] = [rate, rate / np_rate, rate / loop_rate, rate / nb_spec, rate / nb_gen]
             if B == 1000:
                 numpy_rate[robot] = np_rate
+        if args.repeats > 1 and numba_specialised is not None and (robot, "specialised", False) in numba_rate:
+            B, lanes = 1000, args.lanes or "auto"
+            rounds, (lib, spec, gen) = alternate(cfg, B, lanes, args.repeats)
+            print(f"[{robot}] B = {B}, {args.repeats} rounds alternated (run-steps/s: library, numba "
+                  f"specialised, numba general; one core each for the peers):")
+            for r in rounds:
+                print(f"  {r[0]:,.0f}  {r[1]:,.0f}  {r[2]:,.0f}   "
+                      f"x numba {r[0] / r[1]:.2f}, x nb gen {r[0] / r[2]:.2f}")
+            med = np.median(rounds, axis=0)
+            x_spec, x_gen = np.median(rounds[:, 0] / rounds[:, 1]), np.median(rounds[:, 0] / rounds[:, 2])
+            print(f"  medians: {med[0]:,.0f}  {med[1]:,.0f}  {med[2]:,.0f}   x numba {x_spec:.2f} "
+                  f"(range {np.min(rounds[:, 0] / rounds[:, 1]):.2f}-{np.max(rounds[:, 0] / rounds[:, 1]):.2f}), "
+                  f"x nb gen {x_gen:.2f}")
+            print(f"  identical runs (every episode's steps and success) against the library: specialised "
+                  f"{same_results(lib, spec):.0%}, general {same_results(lib, gen):.0%}")
+            for name, res in (("library", lib), ("specialised", spec), ("general", gen)):
+                print(f"  {name:>11}: {learning_statistics(res)}")
+            if (robot, B) in headline:
+                headline[(robot, B)][0] = med[0]
+                headline[(robot, B)][3:] = [x_spec, x_gen]
         # Lanes at the largest batch: where the loop's work per lane saturates.
         B = max(batches)
         if B >= 1000:
@@ -224,19 +323,19 @@ def main(argv=None) -> int:
             continue
         rate = r["steps"] / r["run_s"]
         vs = f", {rate / np_rate_1000:.1f} x numpy_batch (one core)" if np_rate_1000 else ""
-        if (robot, False) in numba_rate:
-            vs += (f", {rate / numba_rate[(robot, False)]:.2f} x numba @njit (one core), "
-                   f"{rate / numba_rate[(robot, True)]:.2f} x numba prange (every core)")
+        for kind in ("specialised", "general"):
+            if (robot, kind, False) in numba_rate:
+                vs += (f", {rate / numba_rate[(robot, kind, False)]:.2f} x numba {kind} @njit (one core), "
+                       f"{rate / numba_rate[(robot, kind, True)]:.2f} x numba {kind} prange (every core)")
         print(f"  {n} device(s): compile {r['compile_s']:.2f} s, run {r['run_s']:.2f} s, "
               f"{rate:,.0f} run-steps/s{vs}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak memory (this process): {peak:.0f} MiB; wall {time.perf_counter() - t_start:.0f} s")
     key = (robots[0], 1000) if (robots[0], 1000) in headline else next(iter(headline))
-    rate, x_np, x_loop, x_numba = headline[key]
+    rate, x_np, x_loop, x_numba, x_numba_general = headline[key]
     print(f"speedup_vs_numpy_batch={x_np:.2f} speedup_vs_python_loop={x_loop:.0f} speedup_vs_numba={x_numba:.2f} "
-          f"run_steps_per_s={rate:.0f}")
+          f"speedup_vs_numba_general={x_numba_general:.2f} run_steps_per_s={rate:.0f}")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

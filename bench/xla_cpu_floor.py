@@ -36,13 +36,13 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-import numpy as np  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 
+from bench.throughput import CONFIGS, batch_inputs, load  # noqa: E402
 from dmarl_jax import config as C  # noqa: E402
 from dmarl_jax.train import lanes, run  # noqa: E402
-from bench.throughput import CONFIGS, batch_inputs, load  # noqa: E402
 
 ITERATIONS = 2000  # per timed loop; runs of the paper configs need ~10,000 steps, so none finishes
 

@@ -1,9 +1,11 @@
 """The performance peers of bench/throughput.py against the library.
 
 ``bench/peers/numpy_batch.py`` (B runs vectorised in NumPy),
-``bench/peers/python_loop.py`` (one run at a time, scalar Python) and
+``bench/peers/python_loop.py`` (one run at a time, scalar Python),
 ``bench/peers/numba_loop.py`` (one run at a time compiled with Numba, a
-bench extra) are what the library's speed is compared with, so they must do the library's work:
+bench extra) and ``bench/peers/numba_specialised.py`` (the same, one kernel
+per paper protocol) are what the library's speed is compared with, so they
+must do the library's work:
 the same protocol, the same random words, the same decisions. On tiny
 configs they must give the library's per-episode steps and successes
 exactly, and its returns, distances and Q tables to float32 tolerance
@@ -21,20 +23,20 @@ as a mismatch.
 import sys
 from pathlib import Path
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))  # bench/ is not installed, only importable from the checkout
 
+import numpy_reference as ref  # noqa: E402
+
 from bench.peers import common, numpy_batch, python_loop  # noqa: E402
 from dmarl_jax import config, train  # noqa: E402
 from dmarl_jax.core import kinematics  # noqa: E402
-
-import numpy_reference as ref  # noqa: E402
 
 B = 4  # runs per case
 # As tests/test_reference.py: far beyond the float32 rounding of positions
@@ -63,6 +65,18 @@ CASES = {
          "observation": {"joint_bins": 2}, "actions": {"step": [0.05, 0.05, 0.05, 0.5]},
          "agent": {"epsilon": 0.1}},
         0),
+    # The SCARA paper protocol as configs/paper_scara.toml runs it (the goal
+    # reaching index only), shortened, with larger steps; the elbow blocks
+    # some arrivals within the tolerance and the clipped joints reach their
+    # limits.
+    "scara_paper_like": (
+        {"experiment": {"episodes": 5}, "robot": {"name": "scara"},
+         "env": {"max_steps": 40, "tolerance": 4.0, "goal": "annulus", "goal_r_low": 20.0,
+                 "goal_r_high": 38.0, "first_quadrant": True, "goal_z": "home"},
+         "reward": {"kind": "authors", "goal_beta": 1e8, "goal_n": 2.0, "step_beta": 1e-4,
+                    "step_n": 5.0},
+         "actions": {"step": [0.05, 0.05, 0.05, 0.5]}, "agent": {"epsilon": 0.1}},
+        6),
     # Clipped joints, joint-space goals from a box, episodes continuing from
     # the last pose, link-orientation bins, a dead zone, discrete rewards
     # (exact Q values: ties must be broken alike), Q-learning.
@@ -196,6 +210,80 @@ def test_numba_peer_matches_the_reference(case):
     cfg, key_data, expect = _reference_episodes({**CASES, **REFERENCE_ONLY}, case)
     _assert_same(numba_loop.train_runs(cfg, key_data, return_q=True), expect, f"{case} numba")
     _assert_same(numba_loop.train_runs(cfg, key_data, parallel=True, return_q=True), expect, f"{case} numba prange")
+
+
+# The specialised Numba kernels (bench/peers/numba_specialised.py), each fixed
+# to one paper protocol, and the cases that run that protocol's structure
+# with shortened numbers.
+SPECIALISED = {"planar_paper_like": "planar", "scara_paper_like": "scara"}
+
+
+def _specialised():
+    return pytest.importorskip("bench.peers.numba_specialised", reason="numba is a bench extra")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(SPECIALISED))
+def test_specialised_numba_peer_matches_library(case):
+    """The protocol's specialised kernel, one run at a time and spread over
+    the cores, gives the library's episodes from the library's draws:
+    steps, successes and total steps exactly; returns, distances and Q
+    tables to float32 tolerance."""
+    numba_specialised = _specialised()
+    raw, seed = CASES[case]
+    cfg = config.validate(raw, case)
+    keys, key_data = _keys(seed)
+    lib = _library(cfg, keys)
+    _, events = _references(cfg, keys, case)
+    _assert_not_vacuous(lib, events, case)
+    peer = numba_specialised.SpecialisedPeer(cfg)
+    assert peer.protocol == SPECIALISED[case]
+    _assert_same(peer.run(key_data, return_q=True), lib, f"{case} numba specialised")
+    _assert_same(peer.run(key_data, parallel=True, return_q=True), lib, f"{case} numba specialised prange")
+
+
+@pytest.mark.parametrize("case", [c for c in {**CASES, **REFERENCE_ONLY} if c not in SPECIALISED])
+def test_specialised_numba_peer_refuses_other_protocols(case):
+    """A config off both paper protocols' structure (another learner, reward,
+    robot, goal, start or state) gets no kernel rather than a wrong run."""
+    numba_specialised = _specialised()
+    cfg = config.validate({**CASES, **REFERENCE_ONLY}[case][0], case)
+    with pytest.raises(NotImplementedError, match="kernel runs the paper"):
+        numba_specialised.SpecialisedPeer(cfg)
+
+
+def test_specialised_numba_peer_accepts_the_paper_configs():
+    """The shipped paper configs are the protocols the kernels are for."""
+    numba_specialised = _specialised()
+    for name, protocol in (("paper_planar", "planar"), ("paper_scara", "scara")):
+        cfg = config.load(ROOT / "configs" / f"{name}.toml")
+        assert numba_specialised.SpecialisedPeer(cfg).protocol == protocol
+
+
+def test_specialised_words_are_the_librarys():
+    """The written-out Threefry of the specialised kernels gives
+    ``dmarl_jax.train.draw_words`` bit for bit (two, three and four words:
+    the goals', the planar arm's and the SCARA's draws)."""
+    numba_specialised = _specialised()
+    keys = jax.random.split(jax.random.key(5), 4)
+    key_data = np.asarray(jax.random.key_data(keys), np.uint32)
+    index = [0, 1, 2, 1000, 2**31, 2**31 + 99, 2**32 - 1]
+    lib = jax.jit(jax.vmap(train.draw_words, in_axes=(0, None, None)), static_argnums=2)
+    for n_words in (2, 3, 4):
+        for idx in index:
+            expect = np.asarray(lib(keys, np.uint32(idx), n_words))
+            got = np.stack([numba_specialised.threefry_words(k0, k1, idx, n_words) for k0, k1 in key_data])
+            np.testing.assert_array_equal(got, expect, err_msg=f"draw {idx}, {n_words} words")
+
+
+def test_specialised_wrap_is_numpy_mod():
+    """The specialised kernels' wrap is ``mod(x + pi, 2 pi) - pi`` bit for bit
+    on its range (|x| < 3 pi: a wrapped joint plus an increment below pi)."""
+    numba_specialised = _specialised()
+    x = _angles()
+    x = x[np.abs(x) < np.float32(2.9 * np.pi)]
+    expect = np.mod(x + common.PI, common.TWO_PI) - common.PI
+    np.testing.assert_array_equal(numba_specialised.wrap_many(x).view(np.uint32), expect.view(np.uint32))
 
 
 @pytest.mark.slow

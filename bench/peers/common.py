@@ -230,7 +230,7 @@ class Problem:
     max_distance: float
 
     @classmethod
-    def from_config(cls, cfg: dict) -> "Problem":
+    def from_config(cls, cfg: dict) -> Problem:
         """Decodes a config validated by ``dmarl_jax.config.validate``."""
         rb, env, obs, ag = cfg["robot"], cfg["env"], cfg["observation"], cfg["agent"]
         rw = cfg["reward"]

@@ -39,8 +39,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.peers.common import (F32, GOAL_DRAW, LOG2_MAX_MAGNITUDE, PI, TWO_PI, PeerResult, Problem,
-                                draw_chunk, explore_threshold, n_blocks)
+from bench.peers.common import (
+    F32,
+    GOAL_DRAW,
+    LOG2_MAX_MAGNITUDE,
+    PI,
+    TWO_PI,
+    PeerResult,
+    Problem,
+    draw_chunk,
+    explore_threshold,
+    n_blocks,
+)
 
 # Words per Threefry chunk: its arrays (a few of them) stay in the L2 cache.
 _CHUNK_ELEMENTS = 1 << 15

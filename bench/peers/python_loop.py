@@ -35,8 +35,7 @@ from array import array
 
 import numpy as np
 
-from bench.peers.common import (F32, GOAL_DRAW, LOG2_MAX_MAGNITUDE, PeerResult, Problem, draw_chunk,
-                                explore_threshold)
+from bench.peers.common import F32, GOAL_DRAW, LOG2_MAX_MAGNITUDE, PeerResult, Problem, draw_chunk, explore_threshold
 
 # Iterations whose words are generated at once (a [chunk, J] block).
 _WORD_CHUNK = 4096
