@@ -20,8 +20,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import jax
+import numpy as np
 
 from dmarl_jax import config as C
 from dmarl_jax.agents.base import TIE_BREAKS

@@ -34,9 +34,8 @@ import argparse
 import os
 import sys
 import time
-from importlib import resources
-
 import tomllib
+from importlib import resources
 
 from dmarl_jax.engine import sharding
 

@@ -19,22 +19,17 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+import jax
+import numpy as np
 
-import numpy as np  # noqa: E402
-import jax  # noqa: E402
+from dmarl_jax import config as C
+from dmarl_jax.core.kinematics import end_effector_position
+from dmarl_jax.engine import controller, execute
+from dmarl_jax.report import metrics, tables
 
-from dmarl_jax import config as C  # noqa: E402
-from dmarl_jax.core.kinematics import end_effector_position  # noqa: E402
-from dmarl_jax.engine import controller, execute  # noqa: E402
-from dmarl_jax.report import metrics, tables  # noqa: E402
-
-DEFAULT = ["configs/paper_planar.toml", "configs/best_planar.toml", "configs/paper_scara.toml",
-           "configs/best_scara.toml"]
+DEFAULT = ["paper_planar", "best_planar", "paper_scara",
+           "best_scara"]
 
 
 def study(cfg: dict, goals_n: int, seed: int) -> dict:
@@ -71,7 +66,7 @@ def main(argv=None) -> int:
           "| path ratio | sign flips | steps |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for path in args.configs:
-        base = C.load(ROOT / path if not Path(path).is_absolute() else path)
+        base = C.load(path)
         base = C.set_value(base, "experiment.restarts", args.restarts)
         zones = sorted(set([base["observation"]["dead_zone"]] + args.dead_zones))
         for dz in zones:

@@ -17,15 +17,10 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from dmarl_jax import config as C  # noqa: E402
-from dmarl_jax.engine import execute  # noqa: E402
-from dmarl_jax.report import tables  # noqa: E402
+from dmarl_jax import config as C
+from dmarl_jax.engine import execute
+from dmarl_jax.report import tables
 
 #: (label, config file, overrides): puma560.toml is the paper's learner;
 #: puma560_tuned.toml the SCARA's best learning protocol with progress
@@ -77,7 +72,7 @@ def main(argv=None) -> int:
             over = {**over, "experiment.restarts": args.central_restarts}
             obs = f"{obs} ({args.central_restarts} restarts)"
         try:
-            cfg = C.with_overrides(C.with_overrides(C.load(ROOT / "configs" / file), run), over)
+            cfg = C.with_overrides(C.with_overrides(C.load(file), run), over)
         except C.ConfigError as err:
             print(f"| {agents} | {obs} | refused: {err} | | | | |", flush=True)
             continue

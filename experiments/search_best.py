@@ -45,14 +45,10 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from dmarl_jax import config as C  # noqa: E402
-from dmarl_jax.engine import execute  # noqa: E402
-from dmarl_jax.report import tables  # noqa: E402
-from dmarl_jax.report.tables import PAPER  # noqa: E402
+from dmarl_jax import config as C
+from dmarl_jax.engine import execute
+from dmarl_jax.report import tables
+from dmarl_jax.report.tables import PAPER
 
 #: The paper's mean episodes to convergence, halved: the target.
 TARGET = {"planar": PAPER["planar_3link"]["mean"] / 2, "scara": PAPER["scara"]["mean"] / 2}
@@ -108,7 +104,7 @@ def narrowed(floats: dict, around: dict, spread: float) -> dict:
 
 
 def base_config(robot: str, restarts: int, seed: int, name: str) -> dict:
-    cfg = C.load(ROOT / "configs" / f"paper_{robot}.toml")
+    cfg = C.load(f"paper_{robot}")
     return C.with_overrides(cfg, {"experiment.restarts": restarts, "experiment.seed": seed,
                                   "experiment.name": name})
 

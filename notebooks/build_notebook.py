@@ -71,7 +71,7 @@ def main():
     args = p.parse_args()
     nb = build()
     if args.execute:
-        from nbclient import NotebookClient
+        from nbclient import NotebookClient  # noqa: PLC0415 (only to execute)
 
         t0 = time.perf_counter()
         NotebookClient(nb, timeout=600, kernel_name="python3",

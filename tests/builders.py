@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax import config as C
 
@@ -53,7 +53,7 @@ def assert_same(a, b):
 def smoke(**sweep_table):
     """The shipped smoke config (a 2 x 2 grid of tiny runs), with its
     [sweep] replaced by ``sweep_table`` when given."""
-    from dmarl_jax.sweep import builtin_config_path  # noqa: PLC0415
+    from dmarl_jax.sweep import builtin_config_path
 
     cfg = C.load(builtin_config_path("smoke.toml"))
     for k, v in sweep_table.items():

@@ -35,8 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.peers.common import GOAL_DRAW, PLANAR_3LINK_LENGTHS, SCARA_LINK_LENGTHS  # noqa: E402
-from bench.peers.common import draw_words as _peer_words  # noqa: E402
+from bench.peers.common import GOAL_DRAW, PLANAR_3LINK_LENGTHS, SCARA_LINK_LENGTHS, draw_words as _peer_words
 
 F32 = np.float32
 PI = F32(np.pi)
@@ -131,8 +130,10 @@ def dh_product64(theta, d, a, alpha, prismatic, q):
         di = d[i] + (q[i] if prismatic[i] else 0.0)
         Rz = np.array([[np.cos(th), -np.sin(th), 0, 0], [np.sin(th), np.cos(th), 0, 0],
                        [0, 0, 1, 0], [0, 0, 0, 1]])
-        Tz = np.eye(4); Tz[2, 3] = di
-        Tx = np.eye(4); Tx[0, 3] = a[i]
+        Tz = np.eye(4)
+        Tz[2, 3] = di
+        Tx = np.eye(4)
+        Tx[0, 3] = a[i]
         ca, sa = np.cos(alpha[i]), np.sin(alpha[i])
         Rx = np.array([[1, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1]])
         T = T @ Rz @ Tz @ Tx @ Rx
@@ -356,7 +357,7 @@ def uniform(word) -> np.float32:
     return F32(F32(int(word) >> 8) * F32(2.0 ** -24))
 
 
-def explores(word, eps, notes: "Notes | None") -> bool:
+def explores(word, eps, notes: Notes | None) -> bool:
     """The exploration test: the word's high 16 bits / 2^16 < eps."""
     hi = F32(int(word) >> 16) * F32(1.0 / 65536.0)
     if notes is not None:
@@ -365,7 +366,7 @@ def explores(word, eps, notes: "Notes | None") -> bool:
     return bool(hi < eps)
 
 
-def tied_maxima(row: np.ndarray, tie_break: str, notes: "Notes | None", exact_q: bool) -> list[int]:
+def tied_maxima(row: np.ndarray, tie_break: str, notes: Notes | None, exact_q: bool) -> list[int]:
     """The maximal entries of a row, noting the margin to the next value."""
     best = max(row)
     ties = [a for a in range(len(row)) if row[a] == best]
@@ -640,10 +641,10 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
                     inc = F32(rate * delta)
                 elif learner == "lenient":
                     u = uniform(w[W + i])
-                    l = leniency(T[i, s[i], a[i]], lenient_k)
+                    lenience = leniency(T[i, s[i], a[i]], lenient_k)
                     if delta < 0:
-                        notes.margin("leniency", abs(float(u) - float(l)))
-                    apply = delta >= 0 or u >= l
+                        notes.margin("leniency", abs(float(u) - float(lenience)))
+                    apply = delta >= 0 or u >= lenience
                     notes.count("forgiven", not apply)
                     notes.count("applied_negative", apply and delta < 0)
                     inc = F32(alpha * delta) if apply else F32(0)

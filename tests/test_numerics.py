@@ -2,10 +2,10 @@
 runs of every reward kind, at the edge of what validation accepts, put no
 NaN or inf anywhere (jax_debug_nans and jax_debug_infs on)."""
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 
 from dmarl_jax import config as C
 from dmarl_jax.core import rewards

@@ -11,23 +11,22 @@ import functools
 import math
 import tomllib
 
+import jax
 import numpy as np
 import pytest
-import jax
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra import numpy as hnp
+from numpy_reference import dh_product64 as numpy_dh
 
 from dmarl_jax import config as C
 from dmarl_jax.agents import learners
 from dmarl_jax.config import grids as grid
 from dmarl_jax.config.files import toml_value
 from dmarl_jax.config.schema import F32_TINY
-from dmarl_jax.train import run as run_mod
 from dmarl_jax.core import robots
-from dmarl_jax.report import metrics
 from dmarl_jax.core.kinematics import end_effector_position, forward_kinematics, link_transforms
-
-from numpy_reference import dh_product64 as numpy_dh
+from dmarl_jax.report import metrics
+from dmarl_jax.train import run as run_mod
 
 SETTINGS = settings(max_examples=40, deadline=None, derandomize=True, database=None)
 
@@ -314,8 +313,9 @@ def test_grid_expansion_counts_match():
 # -- invariants of the learners, whatever the code's layout ----------------------------
 
 def _runs(cfg, n=4, seed=9, **kw):
-    from builders import batch, build  # noqa: PLC0415
-    from dmarl_jax.train import make_train_batch  # noqa: PLC0415
+    from builders import batch, build
+
+    from dmarl_jax.train import make_train_batch
 
     spec, p = build(cfg, return_q=True, **kw)
     keys, pb = batch(p, n, seed=seed)
@@ -323,7 +323,7 @@ def _runs(cfg, n=4, seed=9, **kw):
 
 
 def _tiny(over):
-    from builders import tiny  # noqa: PLC0415
+    from builders import tiny
 
     return tiny({"experiment.episodes": 5, "env.max_steps": 30, "observation.joint_bins": 2, **over})
 

@@ -15,13 +15,12 @@ the reference reports its closest calls (``margins``), so a case that turns
 unstable fails with that message rather than as a mismatch.
 """
 
-import numpy as np
-import pytest
 import jax
+import numpy as np
+import numpy_reference as ref
+import pytest
 
 from dmarl_jax import config, train
-
-import numpy_reference as ref
 
 # Margins above these are far beyond the float32 rounding of the positions
 # (~1e-6 at a reach of 40) and of epsilon or Q (relative ~1e-6).

@@ -15,7 +15,8 @@ names a learner or an architecture.
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 #: Ways to break ties among equal maximal Q values: uniformly at random
 #: (default), or the lowest action index (MATLAB's ``max``, as the authors'

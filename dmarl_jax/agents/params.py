@@ -29,7 +29,9 @@ COMMON = (
 #: learner's own (in the order of :data:`dmarl_jax.agents.learners.NAMES`).
 PARAMS = merged([("the agents layer", COMMON)] + [(v.name, v.params) for v in learners.values()])
 
-AgentParams = traced_tuple("AgentParams", __name__, {k: p.default for k, p in PARAMS.items()}, """Traced learning parameters, float32 scalars (any can be swept).
+AgentParams = traced_tuple(
+    "AgentParams", __name__, {k: p.default for k, p in PARAMS.items()},
+    """Traced learning parameters, float32 scalars (any can be swept).
 
 One field per key of :data:`PARAMS`, named after it. alpha, alpha_decay,
 alpha_min: the learning rate of episode e is max(alpha alpha_decay^e,

@@ -9,11 +9,22 @@ the names), ``config.train_spec(cfg)`` and ``config.params(cfg)``.
 """
 
 from dmarl_jax.config.build import env_spec, make_robot, n_joints, params, static_key, train_spec
-from dmarl_jax.config.checks import (check_numerics, check_settings, q_value_bound, table_bytes,
-                                     table_entries, validate)
-from dmarl_jax.config.files import (apply_sets, dumps, find, load, parse_sets, parse_value, set_sweep_value,
-                                    set_value, shipped, shipped_folder, shipped_listing, shipped_path,
-                                    with_overrides)
+from dmarl_jax.config.checks import check_numerics, check_settings, q_value_bound, table_bytes, table_entries, validate
+from dmarl_jax.config.files import (
+                                     apply_sets,
+                                     dumps,
+                                     find,
+                                     load,
+                                     parse_sets,
+                                     parse_value,
+                                     set_sweep_value,
+                                     set_value,
+                                     shipped,
+                                     shipped_folder,
+                                     shipped_listing,
+                                     shipped_path,
+                                     with_overrides,
+)
 from dmarl_jax.config.schema import SCHEMA, ConfigError, defaults, field_of
 
 __all__ = ["SCHEMA", "ConfigError", "apply_sets", "check_numerics", "check_settings", "defaults", "dumps",

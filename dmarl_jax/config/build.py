@@ -4,9 +4,9 @@ values the config names) and the traced :class:`~dmarl_jax.train.spec.Params`.""
 
 from __future__ import annotations
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.agents import architectures, learners
 from dmarl_jax.agents.params import AgentParams
@@ -16,7 +16,6 @@ from dmarl_jax.core.env import EnvParams, EnvSpec
 from dmarl_jax.core.kinematics import position_single
 from dmarl_jax.core.rewards import RewardParams
 from dmarl_jax.train.spec import Params, TrainSpec
-
 
 #: Joints of the robots whose count the config does not set.
 FIXED_JOINTS = {"planar_3link": 3, "scara": 4, "puma560": 6}

@@ -16,7 +16,8 @@ import copy
 import dataclasses
 import difflib
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 

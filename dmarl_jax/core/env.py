@@ -26,8 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from dmarl_jax.core import observations, rewards, spaces
-from dmarl_jax.core.kinematics import (apply_joint_limits, joint_trig, position_from_trig,
-                                       position_single, rotate)
+from dmarl_jax.core.kinematics import apply_joint_limits, joint_trig, position_from_trig, position_single, rotate
 from dmarl_jax.core.robots import Robot
 
 GOAL_MODES = ("joints", "annulus")

@@ -7,8 +7,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 # 2**this (about 4.2e34) stays finite in float32 (max ~3.4e38) with room for
 # sums over an episode; magnitudes are clipped here rather than overflowing.

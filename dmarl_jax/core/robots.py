@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 PLANAR_3LINK_LENGTHS = (8.625, 8.625, 6.125)  # paper Table 1
 SCARA_LINK_LENGTHS = (20.0, 20.0)  # paper Table 2

@@ -84,7 +84,7 @@ class Box:
 @functools.cache
 def _gymnax_spaces():
     try:
-        from gymnax.environments import spaces
+        from gymnax.environments import spaces  # noqa: PLC0415 (optional; imported on the first space)
     except ImportError:
         return None
     return spaces

@@ -25,8 +25,7 @@ from pathlib import Path
 import jax
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import execute, files, final, folder, sharding, store
-from dmarl_jax.engine import plan as plan_mod
+from dmarl_jax.engine import execute, files, final, folder, plan as plan_mod, sharding, store
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.engine.folder import FolderError
 

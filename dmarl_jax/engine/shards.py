@@ -68,7 +68,7 @@ def merge(folders) -> tuple[list[ExperimentResult], list[str]]:
         name = first.cfg["experiment"]["name"]
         text = C.dumps(first.cfg)
         results = []
-        for shard, f, exps in parts:
+        for _shard, f, exps in parts:
             if C.dumps(exps[e].cfg) != text:
                 raise FolderError(f"--merge: {f}'s experiment {name} has another config than "
                                   f"{parts[0][1]}'s (first difference: "

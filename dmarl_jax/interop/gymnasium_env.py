@@ -232,7 +232,7 @@ class ReachGymEnv(gymnasium.Env):
 
     # An instance attribute, as gymnasium.Env declares it (gymnasium.make reads the class's; __init__
     # gives each instance its own copy).
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, name_or_path=None, *, gymnax_env: ReachEnv | None = None,
                  env_params: EnvParams | None = None, render_mode: str | None = None,
@@ -327,7 +327,7 @@ class ReachVectorEnv(VectorEnv):
     """
 
     # An instance attribute, as VectorEnv declares it; __init__ gives each instance its own copy.
-    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, name_or_path=None, num_envs: int = 1, *, gymnax_env: ReachEnv | None = None,
                  env_params: EnvParams | None = None, max_episode_steps: int | None = None,

@@ -1,21 +1,21 @@
 """The arm as an RGB image for the Gymnasium env's ``render_mode="rgb_array"``
-(matplotlib's Agg canvas, no pyplot; imported on the first render)."""
+(matplotlib's Agg canvas, no pyplot)."""
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from dmarl_jax.core.kinematics import link_transforms
+from dmarl_jax.core.robots import reach_bound
 
 
 def arm_image(robot, q: np.ndarray, goal: np.ndarray, tolerance: float, title: str) -> np.ndarray:
     """[H, W, 3] uint8: the arm and the goal from above (x, y), and from the
     side (x, z) for a non-planar arm."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from dmarl_jax.core.kinematics import link_transforms
-    from dmarl_jax.core.robots import reach_bound
-
     origins = np.asarray(link_transforms(robot, jnp.asarray(q, jnp.float32)))[:, :3, 3]
     pts = np.concatenate([np.zeros((1, 3)), origins], axis=0)
     planar = bool(np.all(np.asarray(robot.alpha) == 0) and not np.any(np.asarray(robot.prismatic)))
@@ -40,6 +40,4 @@ def arm_image(robot, q: np.ndarray, goal: np.ndarray, tolerance: float, title: s
 
 
 def _goal_circle(center, radius):
-    from matplotlib.patches import Circle
-
     return Circle(center, radius, fill=False, color="tab:red", lw=1)

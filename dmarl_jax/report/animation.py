@@ -11,6 +11,7 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+
 # mpl_toolkits ships without a py.typed marker (matplotlib's own stubs name its Axes3D).
 from mpl_toolkits.mplot3d import Axes3D  # type: ignore[import-untyped]
 

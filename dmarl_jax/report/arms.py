@@ -5,8 +5,8 @@ and 10)."""
 
 from __future__ import annotations
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 

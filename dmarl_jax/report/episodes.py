@@ -277,8 +277,8 @@ def table_format(path=None, format: str | None = None, flag: str | None = None) 
 def _pyarrow():
     """pyarrow and pyarrow.parquet, or a one-line error saying how to get them."""
     try:
-        import pyarrow  # optional: imported only when asked for
-        import pyarrow.parquet
+        import pyarrow  # noqa: PLC0415 (optional: imported only when asked for)
+        import pyarrow.parquet  # noqa: PLC0415
     except ImportError:
         raise EpisodeTableError("parquet needs pyarrow, which is not installed: pip install pyarrow "
                                 "(or write CSV)") from None
@@ -425,7 +425,7 @@ def to_pandas(table_or_results):
     """
     table = _as_table(table_or_results)
     try:
-        import pandas as pd  # optional: imported only when asked for
+        import pandas as pd  # noqa: PLC0415 (optional: imported only when asked for)
     except ImportError:
         raise EpisodeTableError("to_pandas needs pandas, which is not installed: pip install pandas") from None
     return pd.DataFrame(table)

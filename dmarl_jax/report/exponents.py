@@ -28,8 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dmarl_jax import config as C
-from dmarl_jax import train
+from dmarl_jax import config as C, train
 from dmarl_jax.config import grids
 from dmarl_jax.core import rewards
 from dmarl_jax.engine import plan

@@ -17,8 +17,16 @@ import math
 import numpy as np
 
 # The definitions themselves: one list, read by the config schema too.
-from dmarl_jax.core.convergence import (DEFAULT_DEFINITION, DEFINITIONS, NEVER, Definition, first_streak,
-                                        steps_plateau, success_thereafter, sustained_success)
+from dmarl_jax.core.convergence import (
+    DEFAULT_DEFINITION,
+    DEFINITIONS,
+    NEVER,
+    Definition,
+    first_streak,
+    steps_plateau,
+    success_thereafter,
+    sustained_success,
+)
 
 __all__ = ["DEFAULT_DEFINITION", "DEFINITIONS", "NEVER", "Definition", "best_run", "bootstrap_ci",
            "episodes_to_convergence", "first_streak", "mean_ci", "path_ratio", "sign_flips", "steps_plateau",

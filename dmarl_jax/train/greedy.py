@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core.env import EnvParams, EnvState, ReachEnv
 from dmarl_jax.core.kinematics import joint_trig

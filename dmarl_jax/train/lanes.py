@@ -16,7 +16,6 @@ import jax.numpy as jnp
 from dmarl_jax.train.run import episode_tables, initial_state, make_init, make_step, result
 from dmarl_jax.train.spec import Params, RunState, TrainResult, TrainSpec, check_params, key_batch
 
-
 # RunState fields whose batch axis is last in the batched loop (see
 # make_train_batch); all others have it first.
 _LANES_LAST = ("env", "obs", "act")

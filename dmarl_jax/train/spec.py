@@ -5,11 +5,12 @@ the loop's carry (:class:`RunState`) and its outputs (:class:`TrainResult`)."""
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
-import numpy as np
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.agents import architectures, learners
 from dmarl_jax.agents.base import TIE_BREAKS, Architecture, Learner

@@ -6,8 +6,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.agents import learners, params
 from dmarl_jax.core.registry import Param, merged

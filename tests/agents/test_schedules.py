@@ -1,9 +1,9 @@
 """The traced exponential schedule against optax's."""
 
-import numpy as np
-import optax
 import jax
 import jax.numpy as jnp
+import numpy as np
+import optax
 
 from dmarl_jax.agents import schedules
 

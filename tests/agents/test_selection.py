@@ -1,10 +1,10 @@
 """Epsilon-greedy from one random word: the bit recipe, uniform ties, the
 first-action tie-break; the row readers; the policy's probabilities."""
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 
 from dmarl_jax.agents import selection as sel
 

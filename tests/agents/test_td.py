@@ -1,10 +1,10 @@
 """TD errors of one transition against hand-computed values, through the
 learners' targets; the shape checks fire at trace time."""
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
 
 from dmarl_jax.agents import learners, td
 

@@ -61,9 +61,9 @@ def test_episodes_are_ordered_by_the_step_they_ended_then_by_env():
     done = np.array([[[[False, True], [False, False], [True, True]]]])
     success = np.array([[[[False, True], [False, False], [False, True]]]])
     length = np.array([[[[0, 5], [0, 0], [9, 2]]]])
-    (s, l, e), = ppo.episodes({"done": done, "success": success, "length": length}, cfg)
+    (s, lengths, e), = ppo.episodes({"done": done, "success": success, "length": length}, cfg)
     np.testing.assert_array_equal(s, [True, False, True])
-    np.testing.assert_array_equal(l, [5, 9, 2])
+    np.testing.assert_array_equal(lengths, [5, 9, 2])
     np.testing.assert_array_equal(e, [2, 6, 6])
 
 

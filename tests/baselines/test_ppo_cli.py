@@ -43,7 +43,8 @@ def test_a_tiny_run_writes_what_it_prints(capsys, tmp_path):
     cfg["env"]["max_steps"] = 20
     (tmp_path / "short.toml").write_text(C.dumps(cfg))
     out = tmp_path / "ppo"
-    argv = ["--config", str(tmp_path / "short.toml"), "--seeds", "2", "--seed", "5", "--total-steps", "1024", "--set", "num_envs=4",
+    argv = ["--config", str(tmp_path / "short.toml"), "--seeds", "2", "--seed", "5", "--total-steps", "1024",
+            "--set", "num_envs=4",
             "--set", "num_steps=16", "--out", str(out)]
     assert main(argv) == 0
     printed = capsys.readouterr().out

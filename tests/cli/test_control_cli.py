@@ -8,9 +8,9 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
-import jax
 
 from dmarl_jax import config as C, control as control_cli
 from dmarl_jax.engine import controller as ctl
@@ -135,7 +135,7 @@ def test_out_of_range_numbers_are_one_line(cfg_file, capsys, no_work, flag, valu
 
 def test_the_seed_range_is_what_jax_keeps():
     # jax.random.key keeps 32 bits: 2**32 repeats seed 0 and -1 repeats 2**32 - 1.
-    data = lambda s: np.asarray(jax.random.key_data(jax.random.key(s)))  # noqa: E731
+    data = lambda s: np.asarray(jax.random.key_data(jax.random.key(s)))
     assert control_cli.MAX_SEED == 2**32 - 1
     np.testing.assert_array_equal(data(2**32), data(0))
     np.testing.assert_array_equal(data(-1), data(2**32 - 1))
@@ -166,7 +166,7 @@ def test_unwritable_targets_are_refused_before_training(tmp_path, cfg_file, caps
 
 
 def _user_gif(path):
-    from PIL import Image  # noqa: PLC0415
+    from PIL import Image
 
     frames = [Image.new("RGB", (8, 8), color=c) for c in ((255, 0, 0), (0, 255, 0), (0, 0, 255))]
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=50, loop=0)
@@ -216,7 +216,7 @@ def test_ctrl_c_exits_130_with_one_line(cfg_file, capsys, monkeypatch):
 # -- the animation's mark ----------------------------------------------------------------
 
 def test_mark_gif_adds_a_comment_and_keeps_the_frames(tmp_path):
-    from PIL import Image  # noqa: PLC0415
+    from PIL import Image
 
     plain = _user_gif(tmp_path / "plain.gif")
     marked = tmp_path / "marked.gif"

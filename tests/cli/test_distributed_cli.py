@@ -14,8 +14,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from builders import assert_same
+
 from dmarl_jax import config as C
 from dmarl_jax.engine import execute, store
 from dmarl_jax.sweep import builtin_config_path

@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 from builders import smoke
 
-from dmarl_jax import config as C
-from dmarl_jax import export, sweep
+from dmarl_jax import config as C, export, sweep
 from dmarl_jax.report import episodes
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from builders import assert_same
+
 from dmarl_jax import sweep
 from dmarl_jax.engine import execute, files, folder, store
 from dmarl_jax.sweep import builtin_config_path

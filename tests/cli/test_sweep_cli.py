@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from builders import assert_same
+
 from dmarl_jax import config as C, sweep
 from dmarl_jax.engine import execute, files, folder, store
 from dmarl_jax.sweep import builtin_config_path
@@ -291,8 +291,8 @@ def test_a_random_sweep_is_reproducible_seeded_and_resumable(tmp_path, monkeypat
 
 
 def test_io_failures_are_one_line_and_leave_a_resumable_folder(tmp_path, monkeypatch, capsys):
-    import errno  # noqa: PLC0415
-    import shutil  # noqa: PLC0415
+    import errno
+    import shutil
 
     out = tmp_path / "full"
     real = files.atomic_save_npz

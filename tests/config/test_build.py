@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.agents import architectures, learners
 
@@ -46,8 +46,9 @@ def test_train_spec_holds_the_named_values():
 
 
 def test_a_dh_table_restating_planar_3link_runs_bit_identically():
-    from builders import assert_same  # noqa: PLC0415
-    from dmarl_jax.engine import execute  # noqa: PLC0415
+    from builders import assert_same
+
+    from dmarl_jax.engine import execute
 
     base = C.with_overrides(C.load(next(p for p in CONFIGS if p.name == "paper_planar.toml")),
                             {"experiment.restarts": 6, "experiment.episodes": 8, "env.max_steps": 80})

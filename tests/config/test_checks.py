@@ -7,12 +7,13 @@ import tracemalloc
 from pathlib import Path
 
 import pytest
-
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.config import checks
 from dmarl_jax.config.schema import F32_MAX
 from dmarl_jax.core import rewards
+
 
 @pytest.mark.parametrize("raw, needle", [
     ({"agent": {"alpah": 0.3}}, "did you mean 'alpha'"),

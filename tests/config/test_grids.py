@@ -8,6 +8,7 @@ import pytest
 from dmarl_jax import config as C
 from dmarl_jax.config import grids as grid
 
+
 def test_grid_expansion_and_stable_setting_ids():
     cfg = C.validate({"sweep": {"grid": {"agent.alpha": [0.1, 0.2], "reward.n": [1.0, 2.0, 3.0]}}})
     settings = grid.expand(cfg)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from builders import smoke
+
 from dmarl_jax import config as C
 from dmarl_jax.config import checks
 from dmarl_jax.core import kinematics

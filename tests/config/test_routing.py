@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from dmarl_jax import config as C
+from dmarl_jax.agents import params as agent_params
 from dmarl_jax.config import grids
 from dmarl_jax.config.schema import SCHEMA
-from dmarl_jax.agents import params as agent_params
 from dmarl_jax.core import rewards
 
 _TASK = {"experiment": {"episodes": 4, "restarts": 2},

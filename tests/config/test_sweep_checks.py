@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 import pytest
-
 from builders import smoke
+
 from dmarl_jax import config as C
 from dmarl_jax.config import checks, grids
 
@@ -136,7 +136,7 @@ def test_random_grids_agree_with_one_by_one():
     }
     names = list(pools)
     disagreements = []
-    for trial in range(40):
+    for _ in range(40):
         keys = rng.choice(names, size=int(rng.integers(1, 4)), replace=False)
         grid = {k: [pools[k][j] for j in sorted(rng.choice(len(pools[k]), size=min(3, len(pools[k])),
                                                                replace=False))] for k in keys}

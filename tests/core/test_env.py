@@ -1,12 +1,12 @@
 """The env's reset, step and autostep, and the training loop's trajectory
 replayed through the public reset and step."""
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
-
+import numpy as np
+import pytest
 from builders import build, tiny
+
 from dmarl_jax.core import rewards
 from dmarl_jax.core.env import EnvState, ReachEnv
 from dmarl_jax.core.kinematics import position_single

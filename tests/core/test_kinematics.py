@@ -1,16 +1,23 @@
 """Forward kinematics against closed forms (paper eqs. 6 and 7, with the
 erratum of eq. 7, docs/paper_setup.md) and a float64 NumPy DH product."""
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
+import numpy as np
+import pytest
+from numpy_reference import dh_product64 as numpy_dh
 
 from dmarl_jax.core import robots
-from numpy_reference import dh_product64 as numpy_dh
-from dmarl_jax.core.kinematics import (apply_joint_limits, end_effector_position, forward_kinematics,
-                                       joint_trig, link_transforms, position_from_trig, position_single,
-                                       rotate)
+from dmarl_jax.core.kinematics import (
+    apply_joint_limits,
+    end_effector_position,
+    forward_kinematics,
+    joint_trig,
+    link_transforms,
+    position_from_trig,
+    position_single,
+    rotate,
+)
 
 WRAPS = [pytest.param(lambda f: f, id="nojit"), pytest.param(jax.jit, id="jit")]
 

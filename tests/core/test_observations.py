@@ -1,7 +1,7 @@
 """The goal reaching index and the joint bins at hand-computed points."""
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core import observations as O, robots
 

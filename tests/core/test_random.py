@@ -1,9 +1,9 @@
 """The loop's Threefry-2x32 against jax's, bit for bit."""
 
-import numpy as np
 import jax
-import jax.numpy as jnp
 import jax.extend.random as jex_random
+import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core import random as drandom
 from dmarl_jax.train import draw_words

@@ -4,12 +4,12 @@ their arithmetic), and its success rule, config keys and bound."""
 
 import math
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
-
+import numpy as np
+import pytest
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.config import checks
 from dmarl_jax.core import rewards

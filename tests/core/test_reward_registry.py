@@ -4,11 +4,11 @@ these records (a new kind is one module)."""
 
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
-import jax.numpy as jnp
-
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.config import checks
 from dmarl_jax.core import rewards

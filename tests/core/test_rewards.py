@@ -1,9 +1,9 @@
 """Every reward kind and the shaping term at hand-computed points (the
 expected values are numbers written here, with their arithmetic)."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
-import jax.numpy as jnp
 
 from dmarl_jax.core import rewards
 

@@ -1,9 +1,9 @@
 """Robot DH tables: the paper's two robots, planar chains, and the checks
 of make_robot."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
-import jax.numpy as jnp
 
 from dmarl_jax.core import robots
 from dmarl_jax.core.kinematics import end_effector_position

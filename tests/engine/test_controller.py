@@ -4,9 +4,9 @@ trip."""
 
 import os
 
+import jax
 import numpy as np
 import pytest
-import jax
 
 from dmarl_jax import config as C
 from dmarl_jax.engine import controller as control

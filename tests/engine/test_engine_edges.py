@@ -18,9 +18,7 @@ from builders import tiny
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
-from dmarl_jax.engine import files, final, folder, store
-from dmarl_jax.engine import plan as plan_mod
-from dmarl_jax.engine import shards as shards_mod
+from dmarl_jax.engine import files, final, folder, plan as plan_mod, shards as shards_mod, store
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.report import tables
 

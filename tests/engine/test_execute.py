@@ -5,8 +5,8 @@ import json
 
 import chex
 import numpy as np
-
 from builders import assert_same, smoke
+
 from dmarl_jax import config as C
 from dmarl_jax.engine import execute, plan as plan_mod
 from dmarl_jax.sweep import builtin_config_path

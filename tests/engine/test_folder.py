@@ -6,8 +6,7 @@ import re
 import pytest
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import files, folder
-from dmarl_jax.engine import plan as plan_mod
+from dmarl_jax.engine import files, folder, plan as plan_mod
 from dmarl_jax.sweep import builtin_config_path
 
 SMOKE = builtin_config_path("smoke.toml")

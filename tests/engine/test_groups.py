@@ -5,10 +5,10 @@ setting draws from its own key."""
 
 import functools
 
-import numpy as np
 import jax
-
+import numpy as np
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
 from dmarl_jax.engine import execute, plan as plan_mod

@@ -5,8 +5,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
-
 from builders import smoke
+
 from dmarl_jax import config as C
 from dmarl_jax.engine import budget, plan as plan_mod
 from dmarl_jax.sweep import builtin_config_path

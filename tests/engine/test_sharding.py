@@ -1,10 +1,9 @@
 """Devices: the forced virtual CPU count, the batch mesh, and sharded
 inputs that come back as they went in."""
 
+import jax
 import numpy as np
 import pytest
-import jax
-import jax.numpy as jnp
 
 from dmarl_jax.engine import sharding
 

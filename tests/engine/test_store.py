@@ -8,8 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from dmarl_jax.engine import files
-from dmarl_jax.engine import store as store_mod
+from dmarl_jax.engine import files, store as store_mod
 
 
 def test_unfinished_folders_are_refused_unless_asked(tmp_path):

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 from builders import smoke, tiny
 
-from dmarl_jax import config as C
-from dmarl_jax import sweep
+from dmarl_jax import config as C, sweep
 from dmarl_jax.engine import folder, store
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.engine.paths import PathError

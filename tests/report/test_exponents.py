@@ -193,6 +193,7 @@ def test_kinds_paragraph_reads_the_claim():
     assert both.endswith("(The protocol's elbow-rule reward: 55.0 [45.0, 65.0], 60% converged.)")
     part = X.kinds_paragraph("scara", labels[1:], [cont, same, slow])
     assert "(not detectably different)" in part and "elbow-rule" not in part
-    assert "holds only in part here: discrete (1, -1, -1) is detectably slower, the other discrete reward is not." in part
+    assert ("holds only in part here: discrete (1, -1, -1) is detectably slower, the other discrete reward is not."
+            in part)
     none = X.kinds_paragraph("scara", labels[1:], [cont, same, fast])
     assert "(faster)" in none and "the data do not support the paper's claim" in none

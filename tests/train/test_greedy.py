@@ -1,12 +1,12 @@
 """Greedy rollouts of tables: the architecture's greedy read, a goal within
 the tolerance at the start, chained goals and recorded paths."""
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
-
+import numpy as np
+import pytest
 from builders import build, tiny
+
 from dmarl_jax.core.kinematics import position_single
 from dmarl_jax.train import greedy
 

@@ -2,12 +2,11 @@
 the numbers of the run alone, bit for bit, for every learner,
 architecture and option."""
 
+import jax
 import numpy as np
 import pytest
-import jax
-import jax.numpy as jnp
-
 from builders import assert_same, batch, build, tiny
+
 from dmarl_jax.train import make_train, make_train_batch
 
 

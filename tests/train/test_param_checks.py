@@ -5,12 +5,12 @@ outside a trace, and keys whose batch differs from the params'."""
 
 import contextlib
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
-
+import numpy as np
+import pytest
 from builders import assert_same, batch, build, tiny
+
 from dmarl_jax.engine import execute, plan as plan_mod, sharding
 from dmarl_jax.train import make_train, make_train_batch
 from dmarl_jax.train.spec import check_params

@@ -4,13 +4,13 @@ tie-breaks, schedules, traces, start modes, early stop, jit vs no-jit."""
 
 import dataclasses
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-import jax
-import jax.numpy as jnp
-
 from builders import assert_same, build, tiny
+
 from dmarl_jax.core import rewards
 from dmarl_jax.train import TrainSpec, make_train
 
@@ -124,7 +124,7 @@ def test_optax_schedules_replace_the_traced_ones():
     spec, p = build(cfg, return_q=True)
     sched = optax.linear_schedule(0.5, 0.1, transition_steps=2)
     fixed = dataclasses.replace(spec, alpha_schedule=sched, epsilon_schedule=optax.constant_schedule(0.0))
-    from dmarl_jax.train import run  # noqa: PLC0415
+    from dmarl_jax.train import run
 
     goals, eps, alpha, _ = run.episode_tables(fixed, jax.random.key(0), p)
     np.testing.assert_allclose(np.asarray(alpha), [0.5, 0.3, 0.1], rtol=1e-6)

@@ -1,7 +1,10 @@
 r"""Hysteretic SARSA: the SARSA target with two learning rates (after
 Matignon, Laurent and Le Fort-Piat 2007).
 
-.. math:: Q(s, a) \leftarrow Q(s, a) + \begin{cases} \alpha\,\delta & \delta \ge 0 \\ \alpha_{neg}\,\delta & \delta < 0 \end{cases}
+.. math::
+
+   Q(s, a) \leftarrow Q(s, a) + \begin{cases} \alpha\,\delta & \delta \ge 0 \\
+   \alpha_{neg}\,\delta & \delta < 0 \end{cases}
 
 A smaller :math:`\alpha_{neg}` makes an agent slow to unlearn what a
 teammate's exploration made look bad.

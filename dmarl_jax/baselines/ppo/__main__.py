@@ -20,6 +20,7 @@ import os
 import sys
 import time
 
+import jax
 import numpy as np
 
 from dmarl_jax import config as C
@@ -79,7 +80,8 @@ def hyperparameters(name: str, sets: list[str], total_steps: int | None) -> ppo.
 def _episodes_csv(runs, first_seed: int) -> str:
     rows = ["seed,episode,success,length,env_steps"]
     for s, (success, length, env_steps) in enumerate(runs):
-        rows += [f"{first_seed + s},{k},{bool(a)},{b},{c}" for k, (a, b, c) in enumerate(zip(success, length, env_steps))]
+        rows += [f"{first_seed + s},{k},{bool(a)},{b},{c}"
+                 for k, (a, b, c) in enumerate(zip(success, length, env_steps))]
     return "\n".join(rows) + "\n"
 
 
@@ -90,8 +92,6 @@ def _check_out(out) -> None:
 
 
 def run(args) -> int:
-    import jax
-
     try:
         if args.out:
             _check_out(args.out)

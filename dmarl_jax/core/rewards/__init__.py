@@ -45,7 +45,9 @@ def _fields() -> dict:
     return {**out, **SHAPING_FIELDS}
 
 
-RewardParams = traced_tuple("RewardParams", __name__, _fields(), """Traced reward parameters; every field a float32 scalar.
+RewardParams = traced_tuple(
+    "RewardParams", __name__, _fields(),
+    """Traced reward parameters; every field a float32 scalar.
 
 Every kind's fields (what its ``traced`` makes of the ``[reward]``
 section), in the order of :data:`NAMES`, then the shaping's. A kind reads

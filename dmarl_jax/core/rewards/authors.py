@@ -1,7 +1,10 @@
 r"""The authors' code's reward: eq. (4) at the goal, eq. (5) times an elbow
 penalty elsewhere, and the elbow in the success rule.
 
-.. math:: r = \begin{cases} \beta_g / (1 + d^{n_g}) & \text{at the goal} \\ -(\beta_s d^{n_s} + \epsilon)\, \mathrm{pen}(q_e) & \text{otherwise} \end{cases}
+.. math::
+
+   r = \begin{cases} \beta_g / (1 + d^{n_g}) & \text{at the goal} \\
+   -(\beta_s d^{n_s} + \epsilon)\, \mathrm{pen}(q_e) & \text{otherwise} \end{cases}
 
 with pen = 1 when the elbow angle q_e (joint ``reward.elbow_joint``) is
 >= 0, otherwise ``elbow_offset + elbow_gain * |q_e in degrees|`` (10 +
@@ -12,8 +15,8 @@ elbow >= 0. The keys of eq. (4)/(5) are those of
 
 import math
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core.registry import Param
 from dmarl_jax.core.reward_base import Reward

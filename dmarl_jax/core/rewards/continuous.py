@@ -1,6 +1,9 @@
 r"""The paper's continuous reward: eq. (4) at the goal, eq. (5) elsewhere.
 
-.. math:: r = \begin{cases} \beta_g / (1 + d^{n_g}) & \text{at the goal} \\ -\beta_s d^{n_s} - \epsilon & \text{otherwise} \end{cases}
+.. math::
+
+   r = \begin{cases} \beta_g / (1 + d^{n_g}) & \text{at the goal} \\
+   -\beta_s d^{n_s} - \epsilon & \text{otherwise} \end{cases}
 
 The paper uses one beta and one n for both (``reward.beta``, ``reward.n``);
 ``goal_beta``, ``goal_n``, ``step_beta`` and ``step_n`` split them.
@@ -9,8 +12,8 @@ Success: the distance is within ``env.tolerance``.
 
 import math
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core.registry import Bounds, Param
 from dmarl_jax.core.reward_base import Reward, power_bound, safe_power

@@ -2,8 +2,8 @@
 that hits the step limit, ``step_value`` on every other step (+1, -1 and 0
 by default). Success: within ``env.tolerance`` of the goal."""
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core.registry import Param
 from dmarl_jax.core.reward_base import Reward

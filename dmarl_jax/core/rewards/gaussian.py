@@ -14,8 +14,8 @@ shaping (``reward.shaping``). |r| <= beta at any distance.
 
 import math
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core.registry import Bounds, Param
 from dmarl_jax.core.reward_base import LOG2_E, Reward

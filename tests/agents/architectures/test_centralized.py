@@ -3,12 +3,12 @@ goal index once, every joint's bin) and the joint action."""
 
 import itertools
 
-import numpy as np
-import pytest
 import jax
 import jax.numpy as jnp
-
+import numpy as np
+import pytest
 from builders import build, tiny
+
 from dmarl_jax.agents import architectures
 from dmarl_jax.agents.architectures import centralized
 

@@ -1,10 +1,10 @@
 """One table per joint: shapes, identity encodings, one word per agent."""
 
-import numpy as np
 import jax
 import jax.numpy as jnp
-
+import numpy as np
 from builders import build, tiny
+
 from dmarl_jax.agents import architectures
 
 A = architectures.get("per_joint")

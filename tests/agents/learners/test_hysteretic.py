@@ -3,8 +3,8 @@ alpha_neg below."""
 
 import jax.numpy as jnp
 import pytest
-
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.agents import learners
 

@@ -2,8 +2,8 @@
 
 import jax.numpy as jnp
 import pytest
-
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.agents import learners
 

@@ -1,11 +1,11 @@
 """Lenient Q-learning: negative TD errors forgiven with probability
 1 - exp(-k T(s, a)); every update cools T(s, a)."""
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 import pytest
-
 from builders import tiny
+
 from dmarl_jax import config as C
 from dmarl_jax.agents import learners
 from dmarl_jax.agents.learners import lenient
