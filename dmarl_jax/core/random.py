@@ -6,7 +6,7 @@ two such loops per step; in the training loop that costs more than the rest
 of a step together. This module evaluates the same Threefry-2x32 function
 (Salmon et al., SC 2011; 20 rounds, as ``jax.random``'s default) unrolled,
 once per step, on the counters ``(index, 0), (index, 1), ...`` under the
-run's key. tests/test_random.py checks it against
+run's key. tests/core/test_random.py checks it against
 ``jax.extend.random.threefry_2x32`` bit for bit.
 """
 

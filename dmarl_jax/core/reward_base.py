@@ -32,7 +32,7 @@ def safe_power(d: jnp.ndarray, n: jnp.ndarray, scale: jnp.ndarray) -> jnp.ndarra
     -inf, whose product with n = 0 is NaN).
     Base 2 on purpose: XLA's CPU ``exp``/``log`` can round differently in
     vectorised and scalar code paths, which would make a run's numbers depend
-    on its batch size; ``exp2``/``log2`` do not (tests/test_train.py).
+    on its batch size; ``exp2``/``log2`` do not (tests/test_reproducibility.py).
     """
     log_d = jnp.log2(jnp.maximum(d, _F32_TINY))
     n_log_d = jnp.where(n == 0, 0.0, n * log_d)
