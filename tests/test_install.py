@@ -251,3 +251,11 @@ def test_wheel_installs_and_runs_from_any_folder(tmp_path):
     name, n_obs, env_id, module = p.stdout.split()
     assert (name, n_obs, env_id) == ("paper_scara", "17", "dmarl_jax/paper_scara-v0")
     assert Path(module).resolve().is_relative_to(venv.resolve())
+
+    # Every Python example of the README, as a user pastes it, from the installed wheel.
+    readme = (ROOT / "README.md").read_text()
+    examples = [block.split("```", 1)[0] for block in readme.split("```python\n")[1:]]
+    assert len(examples) >= 3
+    for i, code in enumerate(examples):
+        (project / f"readme_example_{i}.py").write_text(code)
+        run([python, "-W", "error", project / f"readme_example_{i}.py"], cwd=project, timeout=300)
