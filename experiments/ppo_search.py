@@ -72,8 +72,9 @@ def run(env, params, cfg: ppo.PPOConfig, hypers: list[ppo.Hyper], seeds: list[in
     return jax.tree.map(np.asarray, out), t_compile, time.perf_counter() - t
 
 
-def censored_steps(runs, budget: int) -> float:
-    s = scoring.score(runs, n_boot=10)
+def censored_steps(s: dict, budget: int) -> float:
+    """A candidate's score from its :func:`scoring.score` dict: mean env steps
+    to convergence, a seed that never converged counted as ``budget``."""
     conv = s["converged"]
     med = s["env_steps_mean"] if conv else 0.0
     return conv * med + (1 - conv) * budget
@@ -102,8 +103,8 @@ def main(argv=None):
     scores = []
     for i, c in enumerate(cands):
         mine = runs[i * args.seeds:(i + 1) * args.seeds]
-        scores.append(censored_steps(mine, base.steps_run))
         s = scoring.score(mine, n_boot=10)
+        scores.append(censored_steps(s, base.steps_run))
         print(f"  {i:2d} score {scores[-1]:9.0f}  converged {s['converged']:.2f}  final {s['final_success_rate']:.2f}  "
               + " ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in c.items()))
     best = int(np.argmin(scores))

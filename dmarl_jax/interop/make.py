@@ -50,7 +50,16 @@ def make(name_or_path, **overrides) -> tuple[ReachEnv, EnvParams]:
       env, env_params = dmarl_jax.make("paper_planar", observation={"kind": "continuous"})
       obs, state = env.reset(jax.random.key(0), env_params)
     """
-    cfg = config_of(name_or_path, **overrides)
+    return env_of(config_of(name_or_path, **overrides), name_of(name_or_path))
+
+
+def name_of(name_or_path) -> str:
+    """The env's name for a config: a shipped name as given, a TOML file's stem."""
+    return Path(str(name_or_path)).stem if str(name_or_path).endswith(".toml") else str(name_or_path)
+
+
+def env_of(cfg: dict, name: str) -> tuple[ReachEnv, EnvParams]:
+    """(env, env_params) of a validated config (:func:`config_of`), the env
+    named ``name``."""
     params = C.params(cfg).env
-    name = Path(str(name_or_path)).stem if str(name_or_path).endswith(".toml") else str(name_or_path)
     return ReachEnv(C.env_spec(cfg), params, name=name), params

@@ -16,20 +16,19 @@ length, env_steps: one row per completed episode).
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 import time
+from pathlib import Path
 
 import jax
 import numpy as np
 
-from dmarl_jax import config as C
 from dmarl_jax.baselines import ppo, scoring
 from dmarl_jax.baselines.ppo.tuned import TUNED
 from dmarl_jax.cli_common import OneLineParser, command, int_in
 from dmarl_jax.engine import files
 from dmarl_jax.engine.paths import PathError, check_folder
-from dmarl_jax.interop.make import make
+from dmarl_jax.interop.make import config_of, env_of, name_of
 
 
 def parse_args(argv):
@@ -85,19 +84,21 @@ def _episodes_csv(runs, first_seed: int) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _check_out(out) -> None:
+def _check_out(out) -> Path:
     target = check_folder(out, "--out")
     if target.is_dir() and any(target.iterdir()):
         raise PathError(f"--out {out}: the folder is not empty; give a new or empty folder")
+    return target
 
 
 def run(args) -> int:
     try:
-        if args.out:
-            _check_out(args.out)
-        cfg = hyperparameters(os.path.basename(args.config).removesuffix(".toml"), args.set, args.total_steps)
-        env, params = make(args.config, observation={"kind": "continuous"})
-        definition = C.load(args.config)["metrics"]["definition"]
+        folder = _check_out(args.out) if args.out else None
+        name = name_of(args.config)
+        cfg = hyperparameters(name, args.set, args.total_steps)
+        env_cfg = config_of(args.config, observation={"kind": "continuous"})
+        env, params = env_of(env_cfg, name)
+        definition = env_cfg["metrics"]["definition"]
     except (ValueError, PathError) as err:  # ConfigError is a ValueError
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -122,8 +123,7 @@ def run(args) -> int:
           f"per seed, {cfg.num_envs} envs in parallel)")
     print(f"  final success (last 10 episodes): {score['final_success_rate']:.0%} "
           f"[{score['final_ci_low']:.0%}, {score['final_ci_high']:.0%}]")
-    if args.out:
-        folder = check_folder(args.out, "--out")
+    if folder is not None:
         folder.mkdir(parents=True, exist_ok=True)
         record = {"config": args.config, "seeds": [args.seed, args.seed + args.seeds - 1],
                   "hyperparameters": dataclasses.asdict(cfg), "score": score,
