@@ -83,8 +83,17 @@ def grid_values(n_beta, n_n, n_alpha):
 
 
 def measure(cfg_path: Path, devices: int | None, chunk_runs: int | None, folder: Path) -> dict:
-    cmd = [sys.executable, "-m", "dmarl_jax.sweep", "--config", str(cfg_path), "--out", str(folder),
-           "--quiet", "--force"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "dmarl_jax.sweep",
+        "--config",
+        str(cfg_path),
+        "--out",
+        str(folder),
+        "--quiet",
+        "--force",
+    ]
     if devices:
         cmd += ["--devices", str(devices)]
     if chunk_runs:
@@ -92,8 +101,9 @@ def measure(cfg_path: Path, devices: int | None, chunk_runs: int | None, folder:
     env = dict(os.environ)
     if devices:
         # The user's XLA_FLAGS would override --devices' virtual CPU count.
-        env["XLA_FLAGS"] = " ".join(f for f in env.get("XLA_FLAGS", "").split()
-                                    if not f.startswith("--xla_force_host_platform_device_count"))
+        env["XLA_FLAGS"] = " ".join(
+            f for f in env.get("XLA_FLAGS", "").split() if not f.startswith("--xla_force_host_platform_device_count")
+        )
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -116,14 +126,23 @@ def measure(cfg_path: Path, devices: int | None, chunk_runs: int | None, folder:
     B = -(-chunk // n_dev) * n_dev
     slots = 0
     for a in range(0, len(total), chunk):
-        part = total[a:a + chunk]
+        part = total[a : a + chunk]
         part = np.concatenate([part, np.full(B - len(part), part[-1])]).reshape(n_dev, -1)
         slots += int(part.max(axis=1).sum()) * part.shape[1]
     used = total.sum() / slots
-    return {"wall_s": wall, "cpu_s": cpu, "compile_s": meta["compile_s"], "run_s": meta["run_s"],
-            "run_steps": exp["run_steps"], "runs": meta["estimate"]["runs"],
-            "devices": len(meta["environment"]["devices_used"]),
-            "chunks": meta["chunks"], "settings": len(exp["settings"]), "chunk": chunk, "used": used}
+    return {
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "compile_s": meta["compile_s"],
+        "run_s": meta["run_s"],
+        "run_steps": exp["run_steps"],
+        "runs": meta["estimate"]["runs"],
+        "devices": len(meta["environment"]["devices_used"]),
+        "chunks": meta["chunks"],
+        "settings": len(exp["settings"]),
+        "chunk": chunk,
+        "used": used,
+    }
 
 
 def main(argv=None):
@@ -133,21 +152,28 @@ def main(argv=None):
     ap.add_argument("--alphas", type=int, default=10)
     ap.add_argument("--restarts", type=int, default=30)
     ap.add_argument("--episodes", type=int, default=100)
-    ap.add_argument("--devices", type=int, nargs="*", default=[None],
-                    help="device counts to compare (default: the sweep's default)")
-    ap.add_argument("--chunk-runs", type=int, nargs="*", default=[None],
-                    help="chunk sizes to compare (default: the sweep's default)")
+    ap.add_argument(
+        "--devices", type=int, nargs="*", default=[None], help="device counts to compare (default: the sweep's default)"
+    )
+    ap.add_argument(
+        "--chunk-runs",
+        type=int,
+        nargs="*",
+        default=[None],
+        help="chunk sizes to compare (default: the sweep's default)",
+    )
     args = ap.parse_args(argv)
     betas, ns, alphas = grid_values(args.betas, args.ns, args.alphas)
     n_set = len(betas) * len(ns) * len(alphas)
     full = 1000 * 30 * 100  # settings x restarts x episodes of the target grid
-    print(f"grid: {len(betas)} beta x {len(ns)} n x {len(alphas)} alpha = {n_set} settings x "
-          f"{args.restarts} restarts x {args.episodes} episodes (planar arm, max_steps 400); "
-          f"{os.cpu_count()} CPU cores")
+    print(
+        f"grid: {len(betas)} beta x {len(ns)} n x {len(alphas)} alpha = {n_set} settings x "
+        f"{args.restarts} restarts x {args.episodes} episodes (planar arm, max_steps 400); "
+        f"{os.cpu_count()} CPU cores"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "scale.toml"
-        cfg.write_text(BASE.format(restarts=args.restarts, episodes=args.episodes, betas=betas, ns=ns,
-                                   alphas=alphas))
+        cfg.write_text(BASE.format(restarts=args.restarts, episodes=args.episodes, betas=betas, ns=ns, alphas=alphas))
         rows = []
         for dev in args.devices:
             for cr in args.chunk_runs:
@@ -155,20 +181,28 @@ def main(argv=None):
                 r["chunk_runs"] = cr
                 rows.append(r)
                 scale = full / (r["runs"] * args.episodes)
-                extra = (f"; full grid ~{r['wall_s'] - r['run_s'] + r['run_s'] * scale:.0f} s "
-                         f"(run time x {scale:.3g})" if scale > 1.001 else "")
-                print(f"devices {r['devices']}, chunk_runs {r['chunk']} ({r['chunks']} chunks; one lane per run "
-                      f"would keep {r['used']:.0%} of slots busy): "
-                      f"wall {r['wall_s']:.1f} s (CPU {r['cpu_s']:.1f} s), compile {r['compile_s']:.1f} s, "
-                      f"run {r['run_s']:.1f} s, "
-                      f"{r['runs'] / r['run_s']:.0f} runs/s, {r['run_steps'] / r['run_s']:.3g} run-steps/s"
-                      f"{extra}", flush=True)
+                extra = (
+                    f"; full grid ~{r['wall_s'] - r['run_s'] + r['run_s'] * scale:.0f} s (run time x {scale:.3g})"
+                    if scale > 1.001
+                    else ""
+                )
+                print(
+                    f"devices {r['devices']}, chunk_runs {r['chunk']} ({r['chunks']} chunks; one lane per run "
+                    f"would keep {r['used']:.0%} of slots busy): "
+                    f"wall {r['wall_s']:.1f} s (CPU {r['cpu_s']:.1f} s), compile {r['compile_s']:.1f} s, "
+                    f"run {r['run_s']:.1f} s, "
+                    f"{r['runs'] / r['run_s']:.0f} runs/s, {r['run_steps'] / r['run_s']:.3g} run-steps/s"
+                    f"{extra}",
+                    flush=True,
+                )
         if len(rows) > 1:
             base = rows[0]
             for r in rows[1:]:
-                print(f"run time ratio (devices {base['devices']}, chunk {base['chunk_runs'] or 'auto'}) / "
-                      f"(devices {r['devices']}, chunk {r['chunk_runs'] or 'auto'}): "
-                      f"{base['run_s'] / r['run_s']:.2f}")
+                print(
+                    f"run time ratio (devices {base['devices']}, chunk {base['chunk_runs'] or 'auto'}) / "
+                    f"(devices {r['devices']}, chunk {r['chunk_runs'] or 'auto'}): "
+                    f"{base['run_s'] / r['run_s']:.2f}"
+                )
 
 
 if __name__ == "__main__":

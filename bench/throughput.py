@@ -166,8 +166,10 @@ def learning_statistics(res) -> str:
     """Mean steps per episode, first and last 10 episodes, and the success
     rate of the last 10, over a result's runs."""
     steps, success = np.asarray(res.steps), np.asarray(res.success)
-    return (f"steps/episode {steps[:, :10].mean():.1f} first 10, {steps[:, -10:].mean():.1f} last 10; "
-            f"success {success[:, -10:].mean():.1%} last 10")
+    return (
+        f"steps/episode {steps[:, :10].mean():.1f} first 10, {steps[:, -10:].mean():.1f} last 10; "
+        f"success {success[:, -10:].mean():.1%} last 10"
+    )
 
 
 def devices_subprocess(robot: str, B: int, n_devices: int, lanes, kinematics: str = "exact") -> dict:
@@ -194,10 +196,8 @@ out = jax.block_until_ready(exe(kd, pb)); t2 = time.perf_counter()
 print(json.dumps(dict(devices=len(jax.devices()), compile_s=t1 - t0, run_s=t2 - t1,
                       steps=int(np.asarray(out.total_steps).sum()))))
 """
-    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}",
-               JAX_PLATFORMS="cpu")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False,
-                       timeout=900)
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}", JAX_PLATFORMS="cpu")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False, timeout=900)
     if p.returncode != 0:
         return {"devices": n_devices, "error": p.stderr.strip().splitlines()[-1:]}
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -217,14 +217,26 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="B = 30 and 1,000, planar only: under 3 minutes")
     ap.add_argument("--robots", nargs="+", choices=list(CONFIGS), default=None)
     ap.add_argument("--batch", nargs="+", type=int, default=None)
-    ap.add_argument("--lanes", type=int, default=None,
-                    help="lanes of the library's loop (default: make_train_batch's own choice, auto_lanes)")
+    ap.add_argument(
+        "--lanes",
+        type=int,
+        default=None,
+        help="lanes of the library's loop (default: make_train_batch's own choice, auto_lanes)",
+    )
     ap.add_argument("--loop-runs", type=int, default=3)
-    ap.add_argument("--kinematics", choices=["exact", "rotated"], default="exact",
-                    help="the library's env.kinematics (the peers compute exact kinematics)")
-    ap.add_argument("--repeats", type=int, default=1,
-                    help="rounds of library / specialised / general Numba at B = 1,000, alternated; the "
-                         "headline ratios are the rounds' medians (default 1: no rounds, the table's ratios)")
+    ap.add_argument(
+        "--kinematics",
+        choices=["exact", "rotated"],
+        default="exact",
+        help="the library's env.kinematics (the peers compute exact kinematics)",
+    )
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="rounds of library / specialised / general Numba at B = 1,000, alternated; the "
+        "headline ratios are the rounds' medians (default 1: no rounds, the table's ratios)",
+    )
     args = ap.parse_args(argv)
     robots = args.robots or (["planar"] if args.quick else ["planar", "scara"])
     batches = args.batch or ([30, 1000] if args.quick else [1, 30, 1000, 10000])
@@ -240,10 +252,9 @@ def main(argv=None) -> int:
         J = C.train_spec(cfg).env.n_joints
         loop_s, loop_steps, _ = time_peer(python_loop.LoopPeer, cfg, args.loop_runs)
         loop_rate = loop_steps / loop_s
-        print(f"[{robot}] peer (b) python_loop: {loop_rate:,.0f} run-steps/s "
-              f"({args.loop_runs} runs, {loop_s:.1f} s)")
+        print(f"[{robot}] peer (b) python_loop: {loop_rate:,.0f} run-steps/s ({args.loop_runs} runs, {loop_s:.1f} s)")
         if numba_loop is None:
-            print(f"[{robot}] peers (c), (d) numba: not installed (pip install -e \".[bench]\"); skipped")
+            print(f'[{robot}] peers (c), (d) numba: not installed (pip install -e ".[bench]"); skipped')
         else:
             for kind in ("general", "specialised"):
                 for parallel in (False, True):
@@ -253,15 +264,19 @@ def main(argv=None) -> int:
                         print(f"[{robot}] {labels[kind]}: {e}; skipped")
                         break
                     rate_c = nb_steps / nb_s
-                    print(f"[{robot}] {labels[kind]} {'prange, every core' if parallel else '@njit, one core'}: "
-                          f"{rate_c:,.0f} run-steps/s ({1e9 / rate_c:.0f} ns per run-step; 1,000 runs, "
-                          f"{nb_s:.2f} s; compile {nb_compile:.2f} s apart)")
+                    print(
+                        f"[{robot}] {labels[kind]} {'prange, every core' if parallel else '@njit, one core'}: "
+                        f"{rate_c:,.0f} run-steps/s ({1e9 / rate_c:.0f} ns per run-step; 1,000 runs, "
+                        f"{nb_s:.2f} s; compile {nb_compile:.2f} s apart)"
+                    )
                     numba_rate[(robot, kind, parallel)] = rate_c
         nb_spec = numba_rate.get((robot, "specialised", False), nan)
         nb_gen = numba_rate.get((robot, "general", False), nan)
-        hdr = (f"{'B':>6} {'lanes':>6} {'compile s':>9} {'run s':>8} {'run-steps/s':>13} "
-               f"{'agent-steps/s':>14} {'numpy s':>8} {'numpy/s':>12} {'x numpy':>8} {'x loop':>8} {'x numba':>8} "
-               f"{'x nb gen':>8} identical runs")
+        hdr = (
+            f"{'B':>6} {'lanes':>6} {'compile s':>9} {'run s':>8} {'run-steps/s':>13} "
+            f"{'agent-steps/s':>14} {'numpy s':>8} {'numpy/s':>12} {'x numpy':>8} {'x loop':>8} {'x numba':>8} "
+            f"{'x nb gen':>8} identical runs"
+        )
         print("x numba: against peer (d), specialised, one core; x nb gen: peer (c), general, one core")
         print(hdr)
         for B in batches:
@@ -275,27 +290,36 @@ def main(argv=None) -> int:
                 same = same_results(lib, peer)
             else:
                 np_s, np_rate, same = nan, nan, None
-            print(f"{B:>6} {shown:>6} {comp:>9.2f} {run:>8.2f} {rate:>13,.0f} {rate * J:>14,.0f} "
-                  f"{np_s:>8.2f} {np_rate:>12,.0f} {rate / np_rate:>8.1f} {rate / loop_rate:>8.0f} "
-                  f"{rate / nb_spec:>8.2f} {rate / nb_gen:>8.2f} {'-' if same is None else f'{same:.0%}'}")
+            print(
+                f"{B:>6} {shown:>6} {comp:>9.2f} {run:>8.2f} {rate:>13,.0f} {rate * J:>14,.0f} "
+                f"{np_s:>8.2f} {np_rate:>12,.0f} {rate / np_rate:>8.1f} {rate / loop_rate:>8.0f} "
+                f"{rate / nb_spec:>8.2f} {rate / nb_gen:>8.2f} {'-' if same is None else f'{same:.0%}'}"
+            )
             headline[(robot, B)] = [rate, rate / np_rate, rate / loop_rate, rate / nb_spec, rate / nb_gen]
             if B == 1000:
                 numpy_rate[robot] = np_rate
         if args.repeats > 1 and numba_specialised is not None and (robot, "specialised", False) in numba_rate:
             B, lanes = 1000, args.lanes or "auto"
             rounds, (lib, spec, gen) = alternate(cfg, B, lanes, args.repeats)
-            print(f"[{robot}] B = {B}, {args.repeats} rounds alternated (run-steps/s: library, numba "
-                  f"specialised, numba general; one core each for the peers):")
+            print(
+                f"[{robot}] B = {B}, {args.repeats} rounds alternated (run-steps/s: library, numba "
+                f"specialised, numba general; one core each for the peers):"
+            )
             for r in rounds:
-                print(f"  {r[0]:,.0f}  {r[1]:,.0f}  {r[2]:,.0f}   "
-                      f"x numba {r[0] / r[1]:.2f}, x nb gen {r[0] / r[2]:.2f}")
+                print(
+                    f"  {r[0]:,.0f}  {r[1]:,.0f}  {r[2]:,.0f}   x numba {r[0] / r[1]:.2f}, x nb gen {r[0] / r[2]:.2f}"
+                )
             med = np.median(rounds, axis=0)
             x_spec, x_gen = np.median(rounds[:, 0] / rounds[:, 1]), np.median(rounds[:, 0] / rounds[:, 2])
-            print(f"  medians: {med[0]:,.0f}  {med[1]:,.0f}  {med[2]:,.0f}   x numba {x_spec:.2f} "
-                  f"(range {np.min(rounds[:, 0] / rounds[:, 1]):.2f}-{np.max(rounds[:, 0] / rounds[:, 1]):.2f}), "
-                  f"x nb gen {x_gen:.2f}")
-            print(f"  identical runs (every episode's steps and success) against the library: specialised "
-                  f"{same_results(lib, spec):.0%}, general {same_results(lib, gen):.0%}")
+            print(
+                f"  medians: {med[0]:,.0f}  {med[1]:,.0f}  {med[2]:,.0f}   x numba {x_spec:.2f} "
+                f"(range {np.min(rounds[:, 0] / rounds[:, 1]):.2f}-{np.max(rounds[:, 0] / rounds[:, 1]):.2f}), "
+                f"x nb gen {x_gen:.2f}"
+            )
+            print(
+                f"  identical runs (every episode's steps and success) against the library: specialised "
+                f"{same_results(lib, spec):.0%}, general {same_results(lib, gen):.0%}"
+            )
             for name, res in (("library", lib), ("specialised", spec), ("general", gen)):
                 print(f"  {name:>11}: {learning_statistics(res)}")
             if (robot, B) in headline:
@@ -314,8 +338,10 @@ def main(argv=None) -> int:
     # 1 vs 2 virtual CPU devices (batch sharded), planar, B = 1,000.
     robot = robots[0]
     np_rate_1000 = numpy_rate.get(robot)
-    print(f"\n[{robot}] virtual CPU devices at B = 1000 (subprocesses, batch sharded, "
-          f"{args.lanes or 'auto'} lanes per device):")
+    print(
+        f"\n[{robot}] virtual CPU devices at B = 1000 (subprocesses, batch sharded, "
+        f"{args.lanes or 'auto'} lanes per device):"
+    )
     for n in (1, 2):
         r = devices_subprocess(robot, 1000, n, args.lanes or "auto", args.kinematics)
         if "error" in r:
@@ -325,17 +351,21 @@ def main(argv=None) -> int:
         vs = f", {rate / np_rate_1000:.1f} x numpy_batch (one core)" if np_rate_1000 else ""
         for kind in ("specialised", "general"):
             if (robot, kind, False) in numba_rate:
-                vs += (f", {rate / numba_rate[(robot, kind, False)]:.2f} x numba {kind} @njit (one core), "
-                       f"{rate / numba_rate[(robot, kind, True)]:.2f} x numba {kind} prange (every core)")
-        print(f"  {n} device(s): compile {r['compile_s']:.2f} s, run {r['run_s']:.2f} s, "
-              f"{rate:,.0f} run-steps/s{vs}")
+                vs += (
+                    f", {rate / numba_rate[(robot, kind, False)]:.2f} x numba {kind} @njit (one core), "
+                    f"{rate / numba_rate[(robot, kind, True)]:.2f} x numba {kind} prange (every core)"
+                )
+        print(f"  {n} device(s): compile {r['compile_s']:.2f} s, run {r['run_s']:.2f} s, {rate:,.0f} run-steps/s{vs}")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak memory (this process): {peak:.0f} MiB; wall {time.perf_counter() - t_start:.0f} s")
     key = (robots[0], 1000) if (robots[0], 1000) in headline else next(iter(headline))
     rate, x_np, x_loop, x_numba, x_numba_general = headline[key]
-    print(f"speedup_vs_numpy_batch={x_np:.2f} speedup_vs_python_loop={x_loop:.0f} speedup_vs_numba={x_numba:.2f} "
-          f"speedup_vs_numba_general={x_numba_general:.2f} run_steps_per_s={rate:.0f}")
+    print(
+        f"speedup_vs_numpy_batch={x_np:.2f} speedup_vs_python_loop={x_loop:.0f} speedup_vs_numba={x_numba:.2f} "
+        f"speedup_vs_numba_general={x_numba_general:.2f} run_steps_per_s={rate:.0f}"
+    )
     return 0
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -53,8 +53,7 @@ def _loop(body, n: int):
     constant that XLA could unroll or specialise on)."""
 
     def run(carry, n_iter):
-        return jax.lax.while_loop(lambda c: c[0] < n_iter, lambda c: (c[0] + 1, body(c[1])),
-                                  (jnp.int32(0), carry))[1]
+        return jax.lax.while_loop(lambda c: c[0] < n_iter, lambda c: (c[0] + 1, body(c[1])), (jnp.int32(0), carry))[1]
 
     return jax.jit(run), jnp.int32(n)
 
@@ -78,7 +77,7 @@ def _body_kernels(hlo_text: str) -> int:
         return -1
     name = bodies[0]
     start = hlo_text.index("\n%" + name + " ") + 1
-    comp = hlo_text[start:hlo_text.index("\n}\n", start)]
+    comp = hlo_text[start : hlo_text.index("\n}\n", start)]
     plumbing = {"parameter", "get-tuple-element", "tuple", "bitcast", "constant"}
     ops = re.findall(r"^\s*(?:ROOT )?%\S+ = \S+ ([a-z\-]+)[(.]", comp, flags=re.M)
     return sum(op not in plumbing for op in ops)
@@ -99,16 +98,19 @@ def step_cost(robot: str, lanes_list, kinematics: str = "exact") -> None:
         sec = _time(exe, st, n)
         us = sec / ITERATIONS * 1e6
         rows.append((L, us))
-        print(f"  L = {L:>5}: {us:8.2f} us per iteration, {us * 1e3 / L:7.1f} ns per lane-step, "
-              f"{kernels} kernels in the loop body")
+        print(
+            f"  L = {L:>5}: {us:8.2f} us per iteration, {us * 1e3 / L:7.1f} ns per lane-step, "
+            f"{kernels} kernels in the loop body"
+        )
     Ls = np.array([r[0] for r in rows], float)
     us = np.array([r[1] for r in rows])
     fixed, per_lane = np.linalg.lstsq(np.stack([np.ones_like(Ls), Ls], 1), us, rcond=None)[0]
-    print(f"  fit: {fixed:.2f} us per iteration + {per_lane * 1e3:.1f} ns per lane-step; "
-          f"at 64 lanes the fixed part is {fixed / (fixed + 64 * per_lane):.0%} of an iteration")
+    print(
+        f"  fit: {fixed:.2f} us per iteration + {per_lane * 1e3:.1f} ns per lane-step; "
+        f"at 64 lanes the fixed part is {fixed / (fixed + 64 * per_lane):.0%} of an iteration"
+    )
     if fixed > 0:
-        print(f"  the fixed part is {fixed * 1e3 / max(kernels, 1):.0f} ns per kernel launch "
-              f"({kernels} kernels)")
+        print(f"  the fixed part is {fixed * 1e3 / max(kernels, 1):.0f} ns per kernel launch ({kernels} kernels)")
 
 
 def primitives() -> None:
@@ -136,9 +138,11 @@ def primitives() -> None:
             return f.at[e].add(jnp.asarray(inc), unique_indices=True), e
 
         out = {}
-        for name, body, carry in (("sin", sin_body, jnp.asarray(x)),
-                                  ("row gather", gather_body, (jnp.asarray(table), jnp.asarray(idx))),
-                                  ("scatter-add", scatter_body, (jnp.asarray(flat), jnp.asarray(entry)))):
+        for name, body, carry in (
+            ("sin", sin_body, jnp.asarray(x)),
+            ("row gather", gather_body, (jnp.asarray(table), jnp.asarray(idx))),
+            ("scatter-add", scatter_body, (jnp.asarray(flat), jnp.asarray(entry))),
+        ):
             fn, n = _loop(body, ITERATIONS)
             out[name] = _time(fn, carry, n) / ITERATIONS / n_rows * 1e9
 
@@ -150,11 +154,12 @@ def primitives() -> None:
             return (time.perf_counter() - t0) / 200 / n_rows * 1e9
 
         f2 = flat.copy()
-        ref = {"sin": np_time(lambda: np.sin(x)),
-               "row gather": np_time(lambda: table[idx]),
-               "scatter-add": np_time(lambda: f2.__setitem__(entry, f2[entry] + inc))}
-        print(f"  {n_rows:>5} elements: " + ", ".join(
-            f"{k} XLA {out[k]:.1f} / NumPy {ref[k]:.1f} ns" for k in out))
+        ref = {
+            "sin": np_time(lambda: np.sin(x)),
+            "row gather": np_time(lambda: table[idx]),
+            "scatter-add": np_time(lambda: f2.__setitem__(entry, f2[entry] + inc)),
+        }
+        print(f"  {n_rows:>5} elements: " + ", ".join(f"{k} XLA {out[k]:.1f} / NumPy {ref[k]:.1f} ns" for k in out))
 
 
 def main(argv=None) -> int:
@@ -164,8 +169,10 @@ def main(argv=None) -> int:
     ap.add_argument("--kinematics", choices=["exact", "rotated"], default="exact")
     args = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} CPU cores; jax {jax.__version__}; one device")
-    print(f"\n1. one loop iteration against lanes ({args.robot}, {args.kinematics} kinematics, "
-          f"{ITERATIONS} iterations, all runs busy)")
+    print(
+        f"\n1. one loop iteration against lanes ({args.robot}, {args.kinematics} kinematics, "
+        f"{ITERATIONS} iterations, all runs busy)"
+    )
     step_cost(args.robot, args.lanes, args.kinematics)
     print("\n2. primitives per element (XLA in a loop / NumPy call)")
     primitives()

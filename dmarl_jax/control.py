@@ -50,28 +50,61 @@ def parse_args(argv):
     p = OneLineParser(
         prog="python -m dmarl_jax.control",
         description="Train (or load) per-joint Q tables and use their greedy policy as a "
-                    "controller: reach N fresh random goals and report success and steps.")
+        "controller: reach N fresh random goals and report success and steps.",
+    )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--config", metavar="FILE|NAME",
-                     help="TOML config to train (one setting): a file, or a shipped config's name")
+    src.add_argument(
+        "--config", metavar="FILE|NAME", help="TOML config to train (one setting): a file, or a shipped config's name"
+    )
     src.add_argument("--load", metavar="FILE.npz", help="a controller saved with --save")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value before training (repeatable)")
-    p.add_argument("--goals", type=int_in(1), default=100, metavar="N",
-                   help="fresh random goals (default 100; at most what fits the memory budget)")
-    p.add_argument("--seed", type=int_in(0, MAX_SEED), default=1,
-                   help=f"seed of the test goals, 0 to {MAX_SEED} (default 1; training uses the config's seed)")
-    p.add_argument("--tie-break", choices=TIE_BREAKS, default="first",
-                   help="equal Q values: lowest action index (default) or random")
-    p.add_argument("--save", metavar="FILE.npz",
-                   help="write the trained controller here (replaces only a controller file)")
-    p.add_argument("--gif", metavar="FILE.gif",
-                   help="animate the arm over consecutive goals (replaces only an animation of this command)")
-    p.add_argument("--gif-goals", type=int_in(1, MAX_GIF_GOALS), default=4, metavar="N",
-                   help=f"consecutive goals in the animation, 1 to {MAX_GIF_GOALS} (default 4)")
-    p.add_argument("--gif-frames", type=int_in(1, MAX_GIF_FRAMES), default=120, metavar="N",
-                   help=f"frames of the animation, subsampled evenly from the steps, 1 to {MAX_GIF_FRAMES} "
-                        "(default 120)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value before training (repeatable)",
+    )
+    p.add_argument(
+        "--goals",
+        type=int_in(1),
+        default=100,
+        metavar="N",
+        help="fresh random goals (default 100; at most what fits the memory budget)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int_in(0, MAX_SEED),
+        default=1,
+        help=f"seed of the test goals, 0 to {MAX_SEED} (default 1; training uses the config's seed)",
+    )
+    p.add_argument(
+        "--tie-break",
+        choices=TIE_BREAKS,
+        default="first",
+        help="equal Q values: lowest action index (default) or random",
+    )
+    p.add_argument(
+        "--save", metavar="FILE.npz", help="write the trained controller here (replaces only a controller file)"
+    )
+    p.add_argument(
+        "--gif",
+        metavar="FILE.gif",
+        help="animate the arm over consecutive goals (replaces only an animation of this command)",
+    )
+    p.add_argument(
+        "--gif-goals",
+        type=int_in(1, MAX_GIF_GOALS),
+        default=4,
+        metavar="N",
+        help=f"consecutive goals in the animation, 1 to {MAX_GIF_GOALS} (default 4)",
+    )
+    p.add_argument(
+        "--gif-frames",
+        type=int_in(1, MAX_GIF_FRAMES),
+        default=120,
+        metavar="N",
+        help=f"frames of the animation, subsampled evenly from the steps, 1 to {MAX_GIF_FRAMES} (default 120)",
+    )
     args = p.parse_args(argv)
     if args.load and args.set:
         p.error("--set applies to training; it cannot change a loaded controller")
@@ -90,12 +123,15 @@ def _stats_line(label: str, r: Reach) -> str:
     ok = r.success
     mean_ok = f"{r.steps[ok].mean():.1f}" if ok.any() else "-"
     med_ok = f"{np.median(r.steps[ok]):.0f}" if ok.any() else "-"
-    return (f"{label:<36} success {ok.mean():6.1%} ({int(ok.sum())}/{ok.size})   "
-            f"steps when reached: mean {mean_ok}, median {med_ok}   "
-            f"final distance: median {np.median(r.final_distance):.2f}")
+    return (
+        f"{label:<36} success {ok.mean():6.1%} ({int(ok.sum())}/{ok.size})   "
+        f"steps when reached: mean {mean_ok}, median {med_ok}   "
+        f"final distance: median {np.median(r.final_distance):.2f}"
+    )
 
 
 # -- the animation's mark ------------------------------------------------------------
+
 
 def _gif_body(data: bytes) -> int | None:
     """Where a GIF's first block after the header, the logical screen
@@ -129,7 +165,7 @@ def is_marked_gif(data: bytes) -> bool:
     """True when ``data`` begins like a GIF :func:`mark_gif` marked (the
     first bytes of a file are enough)."""
     start = _gif_body(data)
-    return start is not None and data[start:start + len(_mark_block())] == _mark_block()
+    return start is not None and data[start : start + len(_mark_block())] == _mark_block()
 
 
 def _is_own_gif(path) -> bool:
@@ -150,8 +186,10 @@ def check_targets(args) -> None:
     if args.save:
         check_new_file(args.save, "--save")
         if os.path.lexists(args.save) and not ctl.is_controller_file(args.save):
-            raise PathError(f"--save {args.save}: exists and is not a dmarl_jax controller file; it is left as "
-                            f"it is (remove it or choose another name)")
+            raise PathError(
+                f"--save {args.save}: exists and is not a dmarl_jax controller file; it is left as "
+                f"it is (remove it or choose another name)"
+            )
     if args.gif:
         _check_gif(args.gif)
 
@@ -159,8 +197,10 @@ def check_targets(args) -> None:
 def _check_gif(path) -> None:
     check_new_file(path, "--gif")
     if os.path.lexists(path) and not _is_own_gif(path):
-        raise PathError(f"--gif {path}: exists and is not an animation written by this command; it is left "
-                        f"as it is (remove it or choose another name)")
+        raise PathError(
+            f"--gif {path}: exists and is not an animation written by this command; it is left "
+            f"as it is (remove it or choose another name)"
+        )
 
 
 def write_gif(path, draw) -> Path:
@@ -188,6 +228,7 @@ def write_gif(path, draw) -> Path:
 
 # -- the command -----------------------------------------------------------------------
 
+
 def _run(args) -> int:
     try:
         check_targets(args)
@@ -200,28 +241,34 @@ def _run(args) -> int:
         # Before any work: the test goals from home, in a row and, after
         # training, over every restart's tables; the animation's recorded goals.
         tspec = C.train_spec(cfg)
-        ctl.check_goals(tspec, args.goals, tables=max(1, restarts),
-                        episodes_per_goal=2 + (2 * restarts if restarts > 1 else 0))
+        ctl.check_goals(
+            tspec, args.goals, tables=max(1, restarts), episodes_per_goal=2 + (2 * restarts if restarts > 1 else 0)
+        )
         if args.gif:
             ctl.check_goals(tspec, args.gif_goals, flag="--gif-goals", record=True)
         if args.load:
-            print(f"loaded {args.load}: {ctrl.cfg['experiment']['name']} ({ctrl.cfg['robot']['name']}), "
-                  f"restart {ctrl.info.get('restart', '?')}")
+            print(
+                f"loaded {args.load}: {ctrl.cfg['experiment']['name']} ({ctrl.cfg['robot']['name']}), "
+                f"restart {ctrl.info.get('restart', '?')}"
+            )
         else:
             t0 = time.perf_counter()
             ctrl, res = ctl.train(cfg)
             i = ctrl.info
-            print(f"trained {cfg['experiment']['name']} ({cfg['robot']['name']}): {i['restarts']} restarts x "
-                  f"{i['episodes']} episodes in {time.perf_counter() - t0:.1f} s; kept restart {i['restart']} "
-                  f"(success {i['train_final_success']:.0%} over its last 10 training episodes)")
+            print(
+                f"trained {cfg['experiment']['name']} ({cfg['robot']['name']}): {i['restarts']} restarts x "
+                f"{i['episodes']} episodes in {time.perf_counter() - t0:.1f} s; kept restart {i['restart']} "
+                f"(success {i['train_final_success']:.0%} over its last 10 training episodes)"
+            )
             if args.save:
                 print(f"saved {ctrl.save(args.save)}")
     except (C.ConfigError, ControllerFileError, PathError, PlanError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        print(f"error: {err.filename2 or err.filename or args.load or args.save}: {err.strerror or err}",
-              file=sys.stderr)
+        print(
+            f"error: {err.filename2 or err.filename or args.load or args.save}: {err.strerror or err}", file=sys.stderr
+        )
         return 2
 
     spec, params = ctrl.spec.env, ctrl.params
@@ -232,8 +279,10 @@ def _run(args) -> int:
     home = ctrl.evaluate(goals, tie_break=args.tie_break, key=k_ties)
     chain = ctrl.follow(goals, tie_break=args.tie_break, key=k_ties, record=False)
     seconds = time.perf_counter() - t0
-    print(f"greedy policy (ties: {args.tie_break}), {args.goals} fresh goals (seed {args.seed}), "
-          f"step limit {spec.max_steps}, tolerance {float(params.tolerance):g}:")
+    print(
+        f"greedy policy (ties: {args.tie_break}), {args.goals} fresh goals (seed {args.seed}), "
+        f"step limit {spec.max_steps}, tolerance {float(params.tolerance):g}:"
+    )
     print(_stats_line("each goal from the home pose", home))
     print(_stats_line("goals in a row (from the last pose)", chain))
     print(f"({seconds:.2f} s, compile included)")
@@ -243,10 +292,11 @@ def _run(args) -> int:
         tables = res.arrays["q_tables"][0]
         parts = []
         for label, chained in (("from home", False), ("in a row", True)):
-            rate = ctl.evaluate_tables(ctrl.cfg, tables, goals, chained, args.tie_break,
-                                       k_ties).success.mean(axis=1)
-            parts.append(f"{label}: mean {rate.mean():.1%}, median {np.median(rate):.1%}, "
-                         f"min {rate.min():.1%}, max {rate.max():.1%}")
+            rate = ctl.evaluate_tables(ctrl.cfg, tables, goals, chained, args.tie_break, k_ties).success.mean(axis=1)
+            parts.append(
+                f"{label}: mean {rate.mean():.1%}, median {np.median(rate):.1%}, "
+                f"min {rate.min():.1%}, max {rate.max():.1%}"
+            )
         print(f"success of all {tables.shape[0]} restarts' greedy policies on these goals: " + "; ".join(parts))
     if args.gif:
         from dmarl_jax.report import animation  # noqa: PLC0415 (matplotlib only when animating)
@@ -255,9 +305,15 @@ def _run(args) -> int:
         run = ctrl.follow(gif_goals, tie_break=args.tie_break, key=k_ties, record=True)
 
         def draw(tmp):
-            animation.animate_arm(params.robot, run.path, gif_goals, tmp, tolerance=float(params.tolerance),
-                                max_frames=args.gif_frames,
-                                title=f"{ctrl.cfg['experiment']['name']}: greedy controller")
+            animation.animate_arm(
+                params.robot,
+                run.path,
+                gif_goals,
+                tmp,
+                tolerance=float(params.tolerance),
+                max_frames=args.gif_frames,
+                title=f"{ctrl.cfg['experiment']['name']}: greedy controller",
+            )
 
         try:
             out = write_gif(args.gif, draw)

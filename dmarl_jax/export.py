@@ -23,15 +23,21 @@ from dmarl_jax.report import episodes
 
 
 def parse_args(argv):
-    p = OneLineParser(prog="python -m dmarl_jax.export",
-                      description="Write a results folder's per-episode results as one long table (a row per "
-                                  "setting x restart x episode).")
+    p = OneLineParser(
+        prog="python -m dmarl_jax.export",
+        description="Write a results folder's per-episode results as one long table (a row per "
+        "setting x restart x episode).",
+    )
     p.add_argument("results", metavar="RESULTS_DIR", help="a folder written by python -m dmarl_jax.sweep")
-    p.add_argument("--out", metavar="FILE",
-                   help="write the table here (.csv or .parquet; replaces only a table this command wrote); "
-                        "default: CSV on stdout")
-    p.add_argument("--format", choices=episodes.FORMATS,
-                   help="csv or parquet (default: from the --out suffix; CSV on stdout)")
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        help="write the table here (.csv or .parquet; replaces only a table this command wrote); "
+        "default: CSV on stdout",
+    )
+    p.add_argument(
+        "--format", choices=episodes.FORMATS, help="csv or parquet (default: from the --out suffix; CSV on stdout)"
+    )
     args = p.parse_args(argv)
     if args.out is None and args.format == "parquet":
         p.error("--format parquet is written to a file: give --out FILE.parquet (stdout takes CSV)")
@@ -63,8 +69,9 @@ def _run(args) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except (OSError, KeyError, ValueError, TypeError) as err:
-        print(f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})",
-              file=sys.stderr)
+        print(
+            f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})", file=sys.stderr
+        )
         return 2
     if args.out is None:
         return _stdout(table)

@@ -27,8 +27,13 @@ def parse_args(argv):
     p = OneLineParser(prog="python -m dmarl_jax.plots", description="Write the figures of a results folder.")
     p.add_argument("results", metavar="RESULTS_DIR", help="a folder written by python -m dmarl_jax.sweep")
     p.add_argument("--out", metavar="DIR", help="where to write the PNGs (default: RESULTS_DIR/plots)")
-    p.add_argument("--dpi", type=int_in(1, MAX_DPI), default=100, metavar="N",
-                   help=f"resolution of the PNGs, 1 to {MAX_DPI} (default 100)")
+    p.add_argument(
+        "--dpi",
+        type=int_in(1, MAX_DPI),
+        default=100,
+        metavar="N",
+        help=f"resolution of the PNGs, 1 to {MAX_DPI} (default 100)",
+    )
     return p.parse_args(argv)
 
 
@@ -46,12 +51,15 @@ def check_arrays(res, results) -> None:
     a = res.arrays
     for k in ("steps", "success"):
         if k not in a:
-            raise PlotsError(f"{where} has no {name}.{k} array; rewrite it with "
-                             f"python -m dmarl_jax.sweep --resume {results}")
+            raise PlotsError(
+                f"{where} has no {name}.{k} array; rewrite it with python -m dmarl_jax.sweep --resume {results}"
+            )
     want = (len(res.overrides),)
     if a["steps"].ndim != 3 or a["steps"].shape != a["success"].shape or a["steps"].shape[:1] != want:
-        raise PlotsError(f"{where}: steps {a['steps'].shape} and success {a['success'].shape} must both be "
-                         f"[{want[0]} settings, restarts, episodes]")
+        raise PlotsError(
+            f"{where}: steps {a['steps'].shape} and success {a['success'].shape} must both be "
+            f"[{want[0]} settings, restarts, episodes]"
+        )
     if min(a["steps"].shape) < 1:
         raise PlotsError(f"{where}: steps {a['steps'].shape} holds no episode")
     numeric = [a[k].dtype == bool or np.issubdtype(a[k].dtype, np.number) for k in ("steps", "success")]
@@ -72,8 +80,9 @@ def _run(args) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except (OSError, KeyError, ValueError, TypeError) as err:
-        print(f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})",
-              file=sys.stderr)
+        print(
+            f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})", file=sys.stderr
+        )
         return 2
     from dmarl_jax.report import writers  # noqa: PLC0415 (matplotlib only once there is something to draw)
 

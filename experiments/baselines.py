@@ -34,9 +34,11 @@ from dmarl_jax.baselines.ppo.tuned import TUNED
 from dmarl_jax.engine import execute
 
 #: (arm, tabular configs, the PPO config whose env they share).
-ROWS = [("planar 3-link", ("paper_planar", "best_planar"), "paper_planar"),
-        ("SCARA", ("paper_scara", "best_scara"), "paper_scara"),
-        ("PUMA 560", ("puma560_tuned",), "puma560_tuned")]
+ROWS = [
+    ("planar 3-link", ("paper_planar", "best_planar"), "paper_planar"),
+    ("SCARA", ("paper_scara", "best_scara"), "paper_scara"),
+    ("PUMA 560", ("puma560_tuned",), "puma560_tuned"),
+]
 
 
 def _fmt_steps(x: float) -> str:
@@ -48,17 +50,20 @@ def _row(arm, learner, s, alone_sps, compile_s) -> str:
     wall = med / alone_sps
     run_text = f"{wall * 1000:.0f} ms" if wall < 1 else f"{wall:.1f} s"
     wall_text = "-" if math.isnan(wall) else f"{run_text} / {wall + compile_s:.1f} s"
-    return (f"| {arm} | {learner} | {s['runs']} | {s['converged']:.0%} | {_fmt_steps(med)} "
-            f"| {_fmt_steps(s['env_steps_mean'])} [{_fmt_steps(s['env_steps_ci_low'])}, "
-            f"{_fmt_steps(s['env_steps_ci_high'])}] | {wall_text} "
-            f"| {s['final_success_rate']:.0%} [{s['final_ci_low']:.0%}, {s['final_ci_high']:.0%}] |")
+    return (
+        f"| {arm} | {learner} | {s['runs']} | {s['converged']:.0%} | {_fmt_steps(med)} "
+        f"| {_fmt_steps(s['env_steps_mean'])} [{_fmt_steps(s['env_steps_ci_low'])}, "
+        f"{_fmt_steps(s['env_steps_ci_high'])}] | {wall_text} "
+        f"| {s['final_success_rate']:.0%} [{s['final_ci_low']:.0%}, {s['final_ci_high']:.0%}] |"
+    )
 
 
 def tabular(name: str, restarts: int):
     cfg = C.with_overrides(C.load(name), {"experiment.restarts": restarts})
     res = execute.run_experiment(cfg, trace_episodes=())
-    score = scoring.score(scoring.tabular_runs(res.arrays["success"][0], res.arrays["steps"][0]),
-                          cfg["metrics"]["definition"])
+    score = scoring.score(
+        scoring.tabular_runs(res.arrays["success"][0], res.arrays["steps"][0]), cfg["metrics"]["definition"]
+    )
     one = execute.run_experiment(C.with_overrides(cfg, {"experiment.restarts": 1}), trace_episodes=())
     return score, one.run_steps / one.run_s, one.compile_s
 
@@ -84,8 +89,10 @@ def main(argv=None) -> int:
     ap.add_argument("--ppo-dir", default=str(Path(__file__).resolve().parent / "results"))
     args = ap.parse_args(argv)
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores; convergence = sustained_success")
-    print("| arm | learner | runs | converged | env steps to convergence: median | mean [95% CI] "
-          "| wall-clock to convergence, one run alone (run / with compile) | final success [95% CI] |")
+    print(
+        "| arm | learner | runs | converged | env steps to convergence: median | mean [95% CI] "
+        "| wall-clock to convergence, one run alone (run / with compile) | final success [95% CI] |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for arm, names, ppo_name in ROWS:
         for name in names:

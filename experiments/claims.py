@@ -89,9 +89,15 @@ def run(cfg: dict) -> dict:
     res = execute.run_experiment(cfg, trace_episodes=())
     wall = time.perf_counter() - t0
     stats = tables.summaries(res)[0]
-    return {**stats, "entries": C.table_entries(cfg), "bytes": C.table_bytes(cfg), "wall_s": wall,
-            "compile_s": res.compile_s, "run_s": res.run_s,
-            "steps_per_s": res.run_steps / max(res.run_s, 1e-9)}
+    return {
+        **stats,
+        "entries": C.table_entries(cfg),
+        "bytes": C.table_bytes(cfg),
+        "wall_s": wall,
+        "compile_s": res.compile_s,
+        "run_s": res.run_s,
+        "steps_per_s": res.run_steps / max(res.run_s, 1e-9),
+    }
 
 
 def _conv(s: dict) -> str:
@@ -110,8 +116,10 @@ def _mem(b: int) -> str:
 def claims_table(restarts: int, out=print) -> list[dict]:
     """Runs and prints robot x learner x reward."""
     rows = []
-    out("| robot | learner | reward | episodes to conv. mean [95% CI] | best | converged | "
-        "final success | table entries | wall s |")
+    out(
+        "| robot | learner | reward | episodes to conv. mean [95% CI] | best | converged | "
+        "final success | table entries | wall s |"
+    )
     out("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for robot, fname in ROBOTS:
         raw = shipped(fname)
@@ -119,9 +127,11 @@ def claims_table(restarts: int, out=print) -> list[dict]:
             for rname, rov in REWARDS:
                 s = run(build(raw, {**lov, **rov}, restarts))
                 rows.append({"robot": robot, "learner": lname, "reward": rname, **s})
-                out(f"| {robot} | {lname} | {rname} | {_conv(s)} | {s['best'] if s['best'] >= 0 else '-'} | "
+                out(
+                    f"| {robot} | {lname} | {rname} | {_conv(s)} | {s['best'] if s['best'] >= 0 else '-'} | "
                     f"{s['converged']:.0%} | {s['final_success_rate']:.0%} | {s['entries']:,} | "
-                    f"{s['wall_s']:.1f} |")
+                    f"{s['wall_s']:.1f} |"
+                )
     return rows
 
 
@@ -131,8 +141,10 @@ def scaling_table(restarts: int, max_links: int, max_central_links: int, out=pri
 
     raw = shipped("paper_planar.toml")
     rows = []
-    out("| N | architecture | table entries | memory | episodes to conv. mean [95% CI] | converged | "
-        "final success | run-steps/s | wall s |")
+    out(
+        "| N | architecture | table entries | memory | episodes to conv. mean [95% CI] | converged | "
+        "final success | run-steps/s | wall s |"
+    )
     out("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     refused_at = None
     for N in range(2, max_links + 1):
@@ -144,20 +156,26 @@ def scaling_table(restarts: int, max_links: int, max_central_links: int, out=pri
                 if refused_at is None:
                     refused_at = (N, str(err))
                 J_entries = 27 * 5**N
-                out(f"| {N} | {arch} | {J_entries:,} | {_mem(4 * J_entries)} | refused (table too large) "
-                    f"| - | - | - | - |")
+                out(
+                    f"| {N} | {arch} | {J_entries:,} | {_mem(4 * J_entries)} | refused (table too large) "
+                    f"| - | - | - | - |"
+                )
                 rows.append({"N": N, "architecture": arch, "refused": str(err)})
                 continue
             if arch == "centralized" and N > max_central_links:
-                out(f"| {N} | {arch} | {C.table_entries(cfg):,} | {_mem(C.table_bytes(cfg))} | "
-                    f"not run (time: each step scans {5**N:,} joint actions) | - | - | - | - |")
+                out(
+                    f"| {N} | {arch} | {C.table_entries(cfg):,} | {_mem(C.table_bytes(cfg))} | "
+                    f"not run (time: each step scans {5**N:,} joint actions) | - | - | - | - |"
+                )
                 rows.append({"N": N, "architecture": arch, "entries": C.table_entries(cfg), "skipped": True})
                 continue
             s = run(cfg)
             rows.append({"N": N, "architecture": arch, **s})
-            out(f"| {N} | {arch} | {s['entries']:,} | {_mem(s['bytes'])} | {_conv(s)} | "
+            out(
+                f"| {N} | {arch} | {s['entries']:,} | {_mem(s['bytes'])} | {_conv(s)} | "
                 f"{s['converged']:.0%} | {s['final_success_rate']:.0%} | {s['steps_per_s']:.3g} | "
-                f"{s['wall_s']:.1f} |")
+                f"{s['wall_s']:.1f} |"
+            )
     if refused_at is not None:
         out(f"\nFirst refusal, N = {refused_at[0]}: {refused_at[1]}")
     return rows
@@ -178,8 +196,10 @@ def main(argv=None) -> int:
     max_central = 5 if args.quick else 7
     t0 = time.perf_counter()
     dev = jax.devices()
-    print(f"# claims: {restarts} restarts x 100 episodes per setting; {len(dev)} x {dev[0].platform} "
-          f"device(s), {os.cpu_count()} cores; convergence = sustained_success")
+    print(
+        f"# claims: {restarts} restarts x 100 episodes per setting; {len(dev)} x {dev[0].platform} "
+        f"device(s), {os.cpu_count()} cores; convergence = sustained_success"
+    )
     if not args.skip_claims:
         print("\n## Claims: robot x learner x reward\n")
         claims_table(restarts)

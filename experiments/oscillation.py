@@ -28,8 +28,7 @@ from dmarl_jax.core.kinematics import end_effector_position
 from dmarl_jax.engine import controller, execute
 from dmarl_jax.report import metrics, tables
 
-DEFAULT = ["paper_planar", "best_planar", "paper_scara",
-           "best_scara"]
+DEFAULT = ["paper_planar", "best_planar", "paper_scara", "best_scara"]
 
 
 def study(cfg: dict, goals_n: int, seed: int) -> dict:
@@ -43,11 +42,16 @@ def study(cfg: dict, goals_n: int, seed: int) -> dict:
     ok = reach.success
     ratio = metrics.path_ratio(pos, g, cfg["env"]["tolerance"])
     flips = metrics.sign_flips(pos, g)
-    return {"mean": s["mean"], "ci": (s["ci_low"], s["ci_high"]), "converged": s["converged"],
-            "final": s["final_success_rate"], "greedy_success": float(ok.mean()),
-            "ratio": float(np.median(ratio[ok])) if ok.any() else float("nan"),
-            "flips": float(flips[ok].mean()) if ok.any() else float("nan"),
-            "steps": float(reach.steps[ok].mean()) if ok.any() else float("nan")}
+    return {
+        "mean": s["mean"],
+        "ci": (s["ci_low"], s["ci_high"]),
+        "converged": s["converged"],
+        "final": s["final_success_rate"],
+        "greedy_success": float(ok.mean()),
+        "ratio": float(np.median(ratio[ok])) if ok.any() else float("nan"),
+        "flips": float(flips[ok].mean()) if ok.any() else float("nan"),
+        "steps": float(reach.steps[ok].mean()) if ok.any() else float("nan"),
+    }
 
 
 def main(argv=None) -> int:
@@ -59,11 +63,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=7, help="seed of the test goals")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    print(f"# {args.restarts} restarts per row; greedy policies of every restart on {args.goals} fresh goals "
-          f"from home; ratio = median path length / shortest path into the tolerance ball, flips = mean "
-          f"sign flips of the goal error per attempt (both over successful attempts)")
-    print("| protocol | dead zone | episodes to conv. mean [95% CI] | converged | final success | greedy success "
-          "| path ratio | sign flips | steps |")
+    print(
+        f"# {args.restarts} restarts per row; greedy policies of every restart on {args.goals} fresh goals "
+        f"from home; ratio = median path length / shortest path into the tolerance ball, flips = mean "
+        f"sign flips of the goal error per attempt (both over successful attempts)"
+    )
+    print(
+        "| protocol | dead zone | episodes to conv. mean [95% CI] | converged | final success | greedy success "
+        "| path ratio | sign flips | steps |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for path in args.configs:
         base = C.load(path)
@@ -73,10 +81,12 @@ def main(argv=None) -> int:
             cfg = C.set_value(base, "observation.dead_zone", dz)
             r = study(cfg, args.goals, args.seed)
             own = " (protocol)" if dz == base["observation"]["dead_zone"] else ""
-            print(f"| {base['experiment']['name']} | {dz:g}{own} | {tables.fmt(r['mean'])} "
-                  f"[{tables.fmt(r['ci'][0])}, {tables.fmt(r['ci'][1])}] | {r['converged']:.0%} | {r['final']:.0%} "
-                  f"| {r['greedy_success']:.0%} | {r['ratio']:.2f} | {r['flips']:.1f} | {r['steps']:.0f} |",
-                  flush=True)
+            print(
+                f"| {base['experiment']['name']} | {dz:g}{own} | {tables.fmt(r['mean'])} "
+                f"[{tables.fmt(r['ci'][0])}, {tables.fmt(r['ci'][1])}] | {r['converged']:.0%} | {r['final']:.0%} "
+                f"| {r['greedy_success']:.0%} | {r['ratio']:.2f} | {r['flips']:.1f} | {r['steps']:.0f} |",
+                flush=True,
+            )
     print(f"# {time.perf_counter() - t0:.0f} s")
     return 0
 

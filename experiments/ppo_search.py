@@ -98,15 +98,19 @@ def main(argv=None):
     seeds = [s for _ in cands for s in range(args.seeds)]
     out, t_c, t_r = run(env, params, base, hypers, seeds)
     runs = ppo.episodes(out, base)
-    print(f"{args.config}: {len(cands)} candidates x {args.seeds} seeds, {base.steps_run} steps each: "
-          f"compile {t_c:.1f} s, run {t_r:.1f} s")
+    print(
+        f"{args.config}: {len(cands)} candidates x {args.seeds} seeds, {base.steps_run} steps each: "
+        f"compile {t_c:.1f} s, run {t_r:.1f} s"
+    )
     scores = []
     for i, c in enumerate(cands):
-        mine = runs[i * args.seeds:(i + 1) * args.seeds]
+        mine = runs[i * args.seeds : (i + 1) * args.seeds]
         s = scoring.score(mine, n_boot=10)
         scores.append(censored_steps(s, base.steps_run))
-        print(f"  {i:2d} score {scores[-1]:9.0f}  converged {s['converged']:.2f}  final {s['final_success_rate']:.2f}  "
-              + " ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in c.items()))
+        print(
+            f"  {i:2d} score {scores[-1]:9.0f}  converged {s['converged']:.2f}  final {s['final_success_rate']:.2f}  "
+            + " ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in c.items())
+        )
     best = int(np.argmin(scores))
     tuned = base.replace(**cands[best])
     print(f"best: candidate {best}")
@@ -124,13 +128,25 @@ def main(argv=None):
     t = time.perf_counter()
     jax.block_until_ready(compiled(jax.random.key(CONFIRM_SEED0)))
     one_run = time.perf_counter() - t
-    print(f"one seed alone: compile {one_compile:.1f} s, run {one_run:.1f} s "
-          f"({tuned.steps_run / one_run:.3g} env steps/s)")
-    record = {"config": args.config, "total_steps": tuned.steps_run, "search_seeds": args.seeds,
-              "candidates": cands, "scores": scores, "best": best, "tuned": cands[best],
-              "confirm_seeds": [confirm[0], confirm[-1]], "confirmed": final,
-              "batch_compile_s": t_c2, "batch_run_s": t_r2, "one_seed_compile_s": one_compile,
-              "one_seed_run_s": one_run}
+    print(
+        f"one seed alone: compile {one_compile:.1f} s, run {one_run:.1f} s "
+        f"({tuned.steps_run / one_run:.3g} env steps/s)"
+    )
+    record = {
+        "config": args.config,
+        "total_steps": tuned.steps_run,
+        "search_seeds": args.seeds,
+        "candidates": cands,
+        "scores": scores,
+        "best": best,
+        "tuned": cands[best],
+        "confirm_seeds": [confirm[0], confirm[-1]],
+        "confirmed": final,
+        "batch_compile_s": t_c2,
+        "batch_run_s": t_r2,
+        "one_seed_compile_s": one_compile,
+        "one_seed_run_s": one_run,
+    }
     if args.out:
         with open(args.out, "w") as f:
             json.dump(record, f, indent=1)

@@ -38,15 +38,30 @@ ROWS = [
     ("per joint, tuned, 3 bins on every joint", "puma560_tuned.toml", {"observation.joint_bins": 3}),
     ("per joint, tuned, without shaping", "puma560_tuned.toml", {"reward.shaping": False}),
     ("per joint, tuned, shaping 100 times the reward", "puma560_tuned.toml", {"reward.shaping_beta": 100.0}),
-    ("per joint, tuned, with the paper's rates and step", "puma560_tuned.toml",
-     {"agent.alpha": 0.3, "agent.alpha_decay": 1.0, "agent.gamma": 0.9, "agent.epsilon": 0.01,
-      "agent.epsilon_decay": 0.99, "actions.step": 0.01}),
+    (
+        "per joint, tuned, with the paper's rates and step",
+        "puma560_tuned.toml",
+        {
+            "agent.alpha": 0.3,
+            "agent.alpha_decay": 1.0,
+            "agent.gamma": 0.9,
+            "agent.epsilon": 0.01,
+            "agent.epsilon_decay": 0.99,
+            "actions.step": 0.01,
+        },
+    ),
     ("per joint, tuned, with SARSA", "puma560_tuned.toml", {"agent.learner": "sarsa"}),
     ("centralized, goal index only", "puma560.toml", {"agent.architecture": "centralized"}),
-    ("centralized, tuned, goal index only", "puma560_tuned.toml",
-     {"agent.architecture": "centralized", "observation.joint_bins": 0}),
-    ("centralized, 3 bins on shoulder and elbow", "puma560.toml",
-     {"agent.architecture": "centralized", "observation.joint_bins": SHOULDER_ELBOW}),
+    (
+        "centralized, tuned, goal index only",
+        "puma560_tuned.toml",
+        {"agent.architecture": "centralized", "observation.joint_bins": 0},
+    ),
+    (
+        "centralized, 3 bins on shoulder and elbow",
+        "puma560.toml",
+        {"agent.architecture": "centralized", "observation.joint_bins": SHOULDER_ELBOW},
+    ),
 ]
 
 
@@ -54,15 +69,23 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--restarts", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--central-restarts", type=int, default=10,
-                    help="restarts of the centralized rows (one step selects among 5^6 joint actions)")
+    ap.add_argument(
+        "--central-restarts",
+        type=int,
+        default=10,
+        help="restarts of the centralized rows (one step selects among 5^6 joint actions)",
+    )
     ap.add_argument("--rows", nargs="+", type=int, default=None, help="row indices to run (default: all)")
     args = ap.parse_args(argv)
     run = {"experiment.restarts": args.restarts, "experiment.seed": args.seed}
-    print(f"# PUMA 560, {args.restarts} restarts x 100 episodes per row, seed {args.seed}; convergence = "
-          f"sustained_success")
-    print("| agents | observation | episodes to conv. mean [95% CI] | converged | final success | table entries "
-          "| run-steps/s |")
+    print(
+        f"# PUMA 560, {args.restarts} restarts x 100 episodes per row, seed {args.seed}; convergence = "
+        f"sustained_success"
+    )
+    print(
+        "| agents | observation | episodes to conv. mean [95% CI] | converged | final success | table entries "
+        "| run-steps/s |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for i, (label, file, over) in enumerate(ROWS):
         if args.rows is not None and i not in args.rows:
@@ -79,9 +102,12 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         res = execute.run_experiment(cfg, trace_episodes=())
         s = tables.summaries(res)[0]
-        print(f"| {agents} | {obs} | {tables.fmt(s['mean'])} [{tables.fmt(s['ci_low'])}, {tables.fmt(s['ci_high'])}] "
-              f"| {s['converged']:.0%} | {s['final_success_rate']:.0%} | {C.table_entries(cfg):,} "
-              f"| {res.run_steps / max(res.run_s, 1e-9):.3g} |", flush=True)
+        print(
+            f"| {agents} | {obs} | {tables.fmt(s['mean'])} [{tables.fmt(s['ci_low'])}, {tables.fmt(s['ci_high'])}] "
+            f"| {s['converged']:.0%} | {s['final_success_rate']:.0%} | {C.table_entries(cfg):,} "
+            f"| {res.run_steps / max(res.run_s, 1e-9):.3g} |",
+            flush=True,
+        )
         print(f"#   ({time.perf_counter() - t0:.0f} s)", flush=True)
     return 0
 

@@ -30,8 +30,14 @@ def blocks(success: np.ndarray, steps: np.ndarray, block: int) -> dict:
     n = len(ep) // block
     b_ep, b_conv = ep[: n * block].reshape(n, block), conv[: n * block].reshape(n, block)
     means = np.array([e[c].mean() if c.any() else np.nan for e, c in zip(b_ep, b_conv)])
-    return {"runs": len(ep), "mean": float(ep[conv].mean()), "converged": float(conv.mean()),
-            "blocks": n, "block_means": means, "block_converged": b_conv.mean(axis=1)}
+    return {
+        "runs": len(ep),
+        "mean": float(ep[conv].mean()),
+        "converged": float(conv.mean()),
+        "blocks": n,
+        "block_means": means,
+        "block_converged": b_conv.mean(axis=1),
+    }
 
 
 def main(argv=None) -> int:
@@ -39,8 +45,10 @@ def main(argv=None) -> int:
     ap.add_argument("results", help="a results folder")
     ap.add_argument("--block", type=int, default=30, help="restarts per block (default 30)")
     args = ap.parse_args(argv)
-    print(f"{'experiment':22} {'runs':>5} {'mean':>6} {'conv.':>6}   "
-          f"{args.block}-restart blocks: mean (min p10 p90 max), conv. (min max)")
+    print(
+        f"{'experiment':22} {'runs':>5} {'mean':>6} {'conv.':>6}   "
+        f"{args.block}-restart blocks: mean (min p10 p90 max), conv. (min max)"
+    )
     for res in folder.load_experiments(args.results):
         success, steps = res.arrays["success"], res.arrays["steps"]
         for s in range(success.shape[0]):
@@ -49,8 +57,10 @@ def main(argv=None) -> int:
             q = np.nanpercentile(m, [0, 10, 90, 100])
             exp = res.cfg["experiment"]["name"]
             name = exp if success.shape[0] == 1 else f"{exp}[{s}]"
-            print(f"{name:22} {b['runs']:5d} {b['mean']:6.1f} {b['converged']:6.2f}   {b['blocks']} blocks: "
-                  f"{q[0]:5.1f} {q[1]:5.1f} {q[2]:5.1f} {q[3]:5.1f},  {c.min():.2f} {c.max():.2f}")
+            print(
+                f"{name:22} {b['runs']:5d} {b['mean']:6.1f} {b['converged']:6.2f}   {b['blocks']} blocks: "
+                f"{q[0]:5.1f} {q[1]:5.1f} {q[2]:5.1f} {q[3]:5.1f},  {c.min():.2f} {c.max():.2f}"
+            )
     return 0
 
 

@@ -105,8 +105,7 @@ def narrowed(floats: dict, around: dict, spread: float) -> dict:
 
 def base_config(robot: str, restarts: int, seed: int, name: str) -> dict:
     cfg = C.load(f"paper_{robot}")
-    return C.with_overrides(cfg, {"experiment.restarts": restarts, "experiment.seed": seed,
-                                  "experiment.name": name})
+    return C.with_overrides(cfg, {"experiment.restarts": restarts, "experiment.seed": seed, "experiment.name": name})
 
 
 def stats_of(res) -> list[dict]:
@@ -115,17 +114,26 @@ def stats_of(res) -> list[dict]:
 
 def run_settings(base: dict, settings: list[dict], name: str) -> list[dict]:
     """Every setting (a dict of overrides) as one sweep of explicit settings."""
-    cfg = C.validate({**{k: v for k, v in base.items() if k != "sweep"},
-                      "experiment": {**base["experiment"], "name": name},
-                      "sweep": {"settings": settings, "trace": False}}, name)
+    cfg = C.validate(
+        {
+            **{k: v for k, v in base.items() if k != "sweep"},
+            "experiment": {**base["experiment"], "name": name},
+            "sweep": {"settings": settings, "trace": False},
+        },
+        name,
+    )
     return stats_of(execute.run_experiment(cfg, trace_episodes=()))
 
 
 def show(rows: list[dict], keys: list[str], n: int = 8, file=sys.stdout):
     for r in rows[:n]:
         vals = " ".join(f"{k.split('.')[1]}={tables.value_text(r.get(k, '-'))}" for k in keys)
-        print(f"  cens. {r['mean_censored']:5.1f}  mean {tables.fmt(r['mean']):>5}  conv. {r['converged']:.2f}  "
-              f"final {r['final_success_rate']:.2f}  {vals}", file=file, flush=True)
+        print(
+            f"  cens. {r['mean_censored']:5.1f}  mean {tables.fmt(r['mean']):>5}  conv. {r['converged']:.2f}  "
+            f"final {r['final_success_rate']:.2f}  {vals}",
+            file=file,
+            flush=True,
+        )
 
 
 def main(argv=None) -> int:
@@ -141,18 +149,24 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--learners", nargs="+", default=STATIC["agent.learner"])
     ap.add_argument("--tie-breaks", nargs="+", default=STATIC["agent.tie_break"])
-    ap.add_argument("--shaping", nargs="+", type=lambda v: v == "true", default=STATIC["reward.shaping"],
-                    metavar="true|false")
+    ap.add_argument(
+        "--shaping", nargs="+", type=lambda v: v == "true", default=STATIC["reward.shaping"], metavar="true|false"
+    )
     ap.add_argument("--joint-bins", nargs="+", type=int, default=STATIC["observation.joint_bins"])
-    ap.add_argument("--around", default=None, metavar="FILE",
-                    help="narrow the float ranges around this config's values")
+    ap.add_argument(
+        "--around", default=None, metavar="FILE", help="narrow the float ranges around this config's values"
+    )
     ap.add_argument("--spread", type=float, default=0.5)
     args = ap.parse_args(argv)
     out = Path(args.out or f"runs/search-{args.robot}")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    static = {"agent.learner": args.learners, "agent.tie_break": args.tie_breaks,
-              "reward.shaping": args.shaping, "observation.joint_bins": args.joint_bins}
+    static = {
+        "agent.learner": args.learners,
+        "agent.tie_break": args.tie_breaks,
+        "reward.shaping": args.shaping,
+        "observation.joint_bins": args.joint_bins,
+    }
     floats = {**FLOATS, **REWARD_FLOATS[args.robot]}
     if args.around:
         floats = narrowed(floats, C.load(args.around), args.spread)
@@ -168,9 +182,14 @@ def main(argv=None) -> int:
         fixed = dict(zip(static_keys, combo))
         cfg = C.with_overrides(base, fixed)
         group_floats = {**floats, **LEARNER_FLOATS.get(fixed["agent.learner"], {})}
-        cfg = C.validate({**cfg, "experiment": {**cfg["experiment"], "name": f"search-{g}"},
-                          "sweep": {"random": group_floats, "samples": args.samples, "sample_seed": g,
-                                    "trace": False}}, f"group {g}")
+        cfg = C.validate(
+            {
+                **cfg,
+                "experiment": {**cfg["experiment"], "name": f"search-{g}"},
+                "sweep": {"random": group_floats, "samples": args.samples, "sample_seed": g, "trace": False},
+            },
+            f"group {g}",
+        )
         res = execute.run_experiment(cfg, trace_episodes=())
         stage1 += [dict(fixed, **r) for r in stats_of(res)]
         print(f"[group {g}: {fixed}] {len(stage1)} settings, {time.perf_counter() - t0:.0f} s", flush=True)
@@ -182,7 +201,8 @@ def main(argv=None) -> int:
     # 2. The leaders again, with more restarts.
     def filled(r):  # a learner's own keys at the base value where its group has none
         return {k: r[k] if k in r else base[k.split(".")[0]][k.split(".")[1]] for k in keys}
-    lead = [filled(r) for r in stage1[:args.top]]
+
+    lead = [filled(r) for r in stage1[: args.top]]
     stage2 = run_settings(base_config(args.robot, args.recheck, args.seed, "recheck"), lead, "recheck")
     stage2.sort(key=lambda r: r["mean_censored"])
     print(f"stage 2: {len(lead)} settings x {args.recheck} restarts, seed {args.seed}:")
@@ -191,14 +211,15 @@ def main(argv=None) -> int:
 
     # 3. The best on a seed the search never used.
     best = filled(stage2[0])
-    final = run_settings(base_config(args.robot, args.confirm, args.confirm_seed, "confirm"), [best],
-                         "confirm")[0]
+    final = run_settings(base_config(args.robot, args.confirm, args.confirm_seed, "confirm"), [best], "confirm")[0]
     record["confirm"] = final
     ok = final["mean"] <= TARGET[args.robot] and final["converged"] >= MIN_CONVERGED
-    print(f"confirmed on {args.confirm} restarts, seed {args.confirm_seed}: mean {final['mean']:.1f} "
-          f"[{final['ci_low']:.1f}, {final['ci_high']:.1f}], converged {final['converged']:.1%}, final success "
-          f"{final['final_success_rate']:.1%}; target mean <= {TARGET[args.robot]:g} with >= "
-          f"{MIN_CONVERGED:.0%} converged: {'met' if ok else 'NOT met'}")
+    print(
+        f"confirmed on {args.confirm} restarts, seed {args.confirm_seed}: mean {final['mean']:.1f} "
+        f"[{final['ci_low']:.1f}, {final['ci_high']:.1f}], converged {final['converged']:.1%}, final success "
+        f"{final['final_success_rate']:.1%}; target mean <= {TARGET[args.robot]:g} with >= "
+        f"{MIN_CONVERGED:.0%} converged: {'met' if ok else 'NOT met'}"
+    )
     (out / "search.json").write_text(json.dumps(record, indent=1, default=str))
     cfg = C.with_overrides(base_config(args.robot, args.confirm, args.confirm_seed, f"best_{args.robot}"), best)
     (out / "best.toml").write_text(C.dumps(cfg))

@@ -56,8 +56,10 @@ def parse(text: str) -> list[tuple[str, str]]:
 def build(source: Path = SOURCE) -> nbformat.NotebookNode:
     """The notebook of a percent-format script, without outputs; cell ids
     are the cells' positions, so that a rebuild changes no id."""
-    cells = [(new_markdown_cell if kind == "markdown" else new_code_cell)(src, id=f"cell-{i:02d}")
-             for i, (kind, src) in enumerate(parse(source.read_text()))]
+    cells = [
+        (new_markdown_cell if kind == "markdown" else new_code_cell)(src, id=f"cell-{i:02d}")
+        for i, (kind, src) in enumerate(parse(source.read_text()))
+    ]
     nb = new_notebook(cells=cells)
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     nb.metadata["language_info"] = {"name": "python"}
@@ -74,8 +76,7 @@ def main():
         from nbclient import NotebookClient  # noqa: PLC0415 (only to execute)
 
         t0 = time.perf_counter()
-        NotebookClient(nb, timeout=600, kernel_name="python3",
-                       resources={"metadata": {"path": str(HERE)}}).execute()
+        NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(HERE)}}).execute()
         print(f"executed in {time.perf_counter() - t0:.1f} s")
     nbformat.validate(nb)
     nbformat.write(nb, args.out)

@@ -69,8 +69,7 @@ print(f"QUICK={QUICK}: {RESTARTS} restarts x {EPISODES} episodes per setting; n 
 for robot, cfg in base.items():
     rw = cfg["reward"]
     keys = ["kind", "beta", "n", "goal_beta", "goal_n", "step_beta", "step_n"]
-    print(f"{robot:>6} protocol: " + ", ".join(f"{k}={rw[k]}" for k in keys)
-          + f", tolerance={cfg['env']['tolerance']}")
+    print(f"{robot:>6} protocol: " + ", ".join(f"{k}={rw[k]}" for k in keys) + f", tolerance={cfg['env']['tolerance']}")
 
 # %% [markdown]
 # ## 1. The shapes of eq. (4) and (5)
@@ -105,19 +104,28 @@ bonus = {}  # {(robot, eq. (5) beta): goal bonus / one step's punishment at d = 
 for robot, betas in [("planar", PLANAR_STEP_BETAS), ("scara", SCARA_STEP_BETAS)]:
     p, robot_tol = C.params(base[robot]).env.reward, base[robot]["env"]["tolerance"]
     for b in betas:
-        axes[2].semilogy(d_mid, exponents.bonus_per_step(p, robot_tol, d_mid, step_beta=b),
-                         ls="-" if robot == "planar" else "--", label=f"{robot}, eq. (5) beta {b:g}")
+        axes[2].semilogy(
+            d_mid,
+            exponents.bonus_per_step(p, robot_tol, d_mid, step_beta=b),
+            ls="-" if robot == "planar" else "--",
+            label=f"{robot}, eq. (5) beta {b:g}",
+        )
         bonus[robot, b] = float(exponents.bonus_per_step(p, robot_tol, BONUS_D, step_beta=b))
 axes[2].axhline(1.0, color="black", lw=0.8)
-axes[2].set(xlabel="distance d", ylabel="goal bonus / one step's punishment",
-            title="steps of punishment one goal bonus outweighs")
+axes[2].set(
+    xlabel="distance d",
+    ylabel="goal bonus / one step's punishment",
+    title="steps of punishment one goal bonus outweighs",
+)
 axes[2].legend(fontsize="x-small")
 plt.show()
 
 GOAL_RANGE = exponents.goal_range(rp, tol, N_SHAPES)
 GROWTH = exponents.punishment_growth(rp, N_SHAPES, near=2.0, far=20.0)
-print(f"eq. (4) on [0, tol = {tol:g}]: from {GOAL_RANGE[0]:.3f} beta to {GOAL_RANGE[1]:.3f} beta "
-      f"for every n in {N_SHAPES}")
+print(
+    f"eq. (4) on [0, tol = {tol:g}]: from {GOAL_RANGE[0]:.3f} beta to {GOAL_RANGE[1]:.3f} beta "
+    f"for every n in {N_SHAPES}"
+)
 for n, g in zip(N_SHAPES, GROWTH):
     print(f"  n = {n:g}: eq. (5) at d = 20 is {g:.3g} x eq. (5) at d = 2")
 for (robot, b), r in bonus.items():
@@ -141,24 +149,37 @@ for (robot, b), r in bonus.items():
 
 # %%
 sweep_cfg = {
-    "planar": C.validate({**base["planar"], "sweep": {"grid": {
-        "reward.n": N_VALUES, "reward.step_beta": PLANAR_STEP_BETAS}}}),
+    "planar": C.validate(
+        {**base["planar"], "sweep": {"grid": {"reward.n": N_VALUES, "reward.step_beta": PLANAR_STEP_BETAS}}}
+    ),
     # The SCARA protocol splits n between the equations; one n for both here.
-    "scara": C.validate({**C.set_value(C.set_value(base["scara"], "reward.goal_n", None), "reward.step_n", None),
-                         "sweep": {"grid": {"reward.n": N_VALUES, "reward.step_beta": SCARA_STEP_BETAS}}}),
+    "scara": C.validate(
+        {
+            **C.set_value(C.set_value(base["scara"], "reward.goal_n", None), "reward.step_n", None),
+            "sweep": {"grid": {"reward.n": N_VALUES, "reward.step_beta": SCARA_STEP_BETAS}},
+        }
+    ),
 }
 PROTOCOL_STEP_BETA = {"planar": 1.0, "scara": 1e-4}
 sweep, stats = {}, {}
 for robot, cfg in sweep_cfg.items():
     res = sweep[robot] = execute.run_experiment(cfg)
     stats[robot] = exponents.summaries(res, HEAD)
-    print(f"{robot:>6}: {len(res.overrides)} settings x {RESTARTS} restarts = {len(res.overrides) * RESTARTS} runs; "
-          f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s ({res.run_steps / res.run_s:.3g} steps/s)")
+    print(
+        f"{robot:>6}: {len(res.overrides)} settings x {RESTARTS} restarts = {len(res.overrides) * RESTARTS} runs; "
+        f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s ({res.run_steps / res.run_s:.3g} steps/s)"
+    )
 for robot, res in sweep.items():
     print(f"\n{robot}: episodes to convergence ({HEAD})")
-    print(exponents.convergence_table({"n": [f"{ov['reward.n']:g}" for ov in res.overrides],
-                                       "step beta": [f"{ov['reward.step_beta']:g}" for ov in res.overrides]},
-                                      stats[robot]))
+    print(
+        exponents.convergence_table(
+            {
+                "n": [f"{ov['reward.n']:g}" for ov in res.overrides],
+                "step beta": [f"{ov['reward.step_beta']:g}" for ov in res.overrides],
+            },
+            stats[robot],
+        )
+    )
 
 # %%
 fig, axes = plt.subplots(2, 2, figsize=(14, 9), layout="constrained")
@@ -166,14 +187,26 @@ for col, (robot, res) in enumerate(sweep.items()):
     betas = list(dict.fromkeys(ov["reward.step_beta"] for ov in res.overrides))
     for k, b in enumerate(betas):
         idx = [i for i, ov in enumerate(res.overrides) if ov["reward.step_beta"] == b]
-        convergence_by_value(axes[0, col], [res.overrides[i]["reward.n"] for i in idx],
-                             [stats[robot][i] for i in idx], label=f"eq. (5) beta {b:g}",
-                             offset=0.08 * (k - 1))
+        convergence_by_value(
+            axes[0, col],
+            [res.overrides[i]["reward.n"] for i in idx],
+            [stats[robot][i] for i in idx],
+            label=f"eq. (5) beta {b:g}",
+            offset=0.08 * (k - 1),
+        )
     axes[0, col].set(xlabel="n", title=f"{robot}: mean over converged runs (labels: fraction converged)")
     axes[0, col].legend(fontsize="small")
     vals, xs, ys = sweep_matrix(stats[robot], res.overrides, "reward.n", "reward.step_beta")
-    sweep_heatmap(axes[1, col], vals, xs, ys, xlabel="n", ylabel="eq. (5) beta",
-                  label=f"censored mean (never = {EPISODES})", title=f"{robot}: censored mean episodes to convergence")
+    sweep_heatmap(
+        axes[1, col],
+        vals,
+        xs,
+        ys,
+        xlabel="n",
+        ylabel="eq. (5) beta",
+        label=f"censored mean (never = {EPISODES})",
+        title=f"{robot}: censored mean episodes to convergence",
+    )
 plt.show()
 
 # %% [markdown]
@@ -184,18 +217,29 @@ plt.show()
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(14, 4.5), layout="constrained")
-at_protocol = {robot: [i for i, ov in enumerate(res.overrides) if ov["reward.step_beta"] == PROTOCOL_STEP_BETA[robot]]
-               for robot, res in sweep.items()}
+at_protocol = {
+    robot: [i for i, ov in enumerate(res.overrides) if ov["reward.step_beta"] == PROTOCOL_STEP_BETA[robot]]
+    for robot, res in sweep.items()
+}
 for ax, (robot, res) in zip(axes, sweep.items()):
     curves = {f"n = {res.overrides[i]['reward.n']:g}": res.arrays["steps"][i] for i in at_protocol[robot]}
-    compare_learning_curves(ax, curves, max_steps=base[robot]["env"]["max_steps"], band=len(curves) <= 4,
-                            title=f"{robot}, eq. (5) beta {PROTOCOL_STEP_BETA[robot]:g}")
+    compare_learning_curves(
+        ax,
+        curves,
+        max_steps=base[robot]["env"]["max_steps"],
+        band=len(curves) <= 4,
+        title=f"{robot}, eq. (5) beta {PROTOCOL_STEP_BETA[robot]:g}",
+    )
 plt.show()
 last = max(1, EPISODES // 5)
 for robot, res in sweep.items():
-    print(f"{robot}: mean steps over the last {last} episodes, by n:",
-          ", ".join(f"n={res.overrides[i]['reward.n']:g}: {res.arrays['steps'][i][:, -last:].mean():.0f}"
-                    for i in at_protocol[robot]))
+    print(
+        f"{robot}: mean steps over the last {last} episodes, by n:",
+        ", ".join(
+            f"n={res.overrides[i]['reward.n']:g}: {res.arrays['steps'][i][:, -last:].mean():.0f}"
+            for i in at_protocol[robot]
+        ),
+    )
 
 # %% [markdown]
 # ## 4. beta as a common scale
@@ -216,9 +260,11 @@ ref = COMMON_BETAS.index(1.0)
 common_stats = [exponents.censored_summary(scale.success[i], scale.steps[i], HEAD) for i in range(len(COMMON_BETAS))]
 diverged = exponents.divergence(scale.steps, ref)
 for b, s, (same, first) in zip(COMMON_BETAS, common_stats, diverged):
-    print(f"beta = {b:>6g}: mean {s['mean']:5.1f}, censored mean {exponents.ci_text(s)}, "
-          f"converged {s['converged']:.2f}; runs step-for-step identical to beta = 1: {same}/{RESTARTS}"
-          + (f" (the others first differ at episode(s) {first})" if first else ""))
+    print(
+        f"beta = {b:>6g}: mean {s['mean']:5.1f}, censored mean {exponents.ci_text(s)}, "
+        f"converged {s['converged']:.2f}; runs step-for-step identical to beta = 1: {same}/{RESTARTS}"
+        + (f" (the others first differ at episode(s) {first})" if first else "")
+    )
 
 # %% [markdown]
 # ## 5. Discrete against continuous rewards
@@ -234,12 +280,15 @@ for b, s, (same, first) in zip(COMMON_BETAS, common_stats, diverged):
 # (same success test as the discrete rewards).
 
 # %%
-DISCRETE = [{"reward.kind": "discrete", "reward.step_value": 0.0},
-            {"reward.kind": "discrete", "reward.step_value": -1.0}]
+DISCRETE = [
+    {"reward.kind": "discrete", "reward.step_value": 0.0},
+    {"reward.kind": "discrete", "reward.step_value": -1.0},
+]
 kinds_cfg = {
     "planar": C.validate({**base["planar"], "sweep": {"settings": [{"reward.kind": "continuous"}, *DISCRETE]}}),
-    "scara": C.validate({**base["scara"], "sweep": {"settings": [{"reward.kind": "authors"},
-                                                                 {"reward.kind": "continuous"}, *DISCRETE]}}),
+    "scara": C.validate(
+        {**base["scara"], "sweep": {"settings": [{"reward.kind": "authors"}, {"reward.kind": "continuous"}, *DISCRETE]}}
+    ),
 }
 kinds, kind_stats, kind_labels = {}, {}, {}
 for robot, cfg in kinds_cfg.items():
@@ -251,8 +300,12 @@ for robot, cfg in kinds_cfg.items():
 
 fig, axes = plt.subplots(1, 2, figsize=(14, 4.5), layout="constrained")
 for ax, (robot, res) in zip(axes, kinds.items()):
-    compare_learning_curves(ax, dict(zip(kind_labels[robot], res.arrays["steps"])),
-                            max_steps=base[robot]["env"]["max_steps"], title=f"{robot}: reward kinds")
+    compare_learning_curves(
+        ax,
+        dict(zip(kind_labels[robot], res.arrays["steps"])),
+        max_steps=base[robot]["env"]["max_steps"],
+        title=f"{robot}: reward kinds",
+    )
 plt.show()
 
 # %% [markdown]
@@ -266,19 +319,27 @@ plt.show()
 # %%
 paragraphs = [exponents.quick_note(RESTARTS, EPISODES)] if QUICK else []
 paragraphs.append(exponents.shapes_paragraph(*GOAL_RANGE, N_SHAPES, GROWTH))
-paragraphs.append(exponents.bonus_paragraph({robot: bonus[robot, PROTOCOL_STEP_BETA[robot]] for robot in base},
-                                            BONUS_D))
-protocol = {robot: exponents.setting_index(res.overrides, {"reward.n": 2.0,
-                                                           "reward.step_beta": PROTOCOL_STEP_BETA[robot]})
-            for robot, res in sweep.items()}
+paragraphs.append(
+    exponents.bonus_paragraph({robot: bonus[robot, PROTOCOL_STEP_BETA[robot]] for robot in base}, BONUS_D)
+)
+protocol = {
+    robot: exponents.setting_index(res.overrides, {"reward.n": 2.0, "reward.step_beta": PROTOCOL_STEP_BETA[robot]})
+    for robot, res in sweep.items()
+}
 for robot, res in sweep.items():
     paragraphs.append(exponents.sweep_paragraph(robot, stats[robot], res.overrides, protocol[robot], RESTARTS))
 paragraphs.append(exponents.common_beta_paragraph(COMMON_BETAS, common_stats, diverged, RESTARTS))
-paragraphs.append(exponents.noise_paragraph("the planar protocol (n = 2, beta = 1)", {
-    "section 2": stats["planar"][protocol["planar"]],
-    "section 4, with the main job's keys": common_stats[ref],
-    "section 5": kind_stats["planar"][kind_labels["planar"].index("continuous eq. (4)/(5)")],
-}, RESTARTS))
+paragraphs.append(
+    exponents.noise_paragraph(
+        "the planar protocol (n = 2, beta = 1)",
+        {
+            "section 2": stats["planar"][protocol["planar"]],
+            "section 4, with the main job's keys": common_stats[ref],
+            "section 5": kind_stats["planar"][kind_labels["planar"].index("continuous eq. (4)/(5)")],
+        },
+        RESTARTS,
+    )
+)
 for robot in kinds:
     paragraphs.append(exponents.kinds_paragraph(robot, kind_labels[robot], kind_stats[robot]))
 display(Markdown("\n\n".join(paragraphs)))

@@ -13,12 +13,14 @@ def tiny(over: dict | None = None, **sections) -> dict:
     """A validated tiny planar config (a few short episodes, coarse steps),
     changed by ``over`` (``{"section.key": value}``) and by whole
     ``sections`` (``env={"max_steps": 5}``)."""
-    raw = {"experiment": {"episodes": 4, "restarts": 2},
-           "robot": {"name": "planar_3link"},
-           "env": {"max_steps": 25, "tolerance": 3.0},
-           "observation": {"joint_bins": 4, "angle": "absolute"},
-           "actions": {"step": 0.15},
-           "agent": {"epsilon": 0.2}}
+    raw = {
+        "experiment": {"episodes": 4, "restarts": 2},
+        "robot": {"name": "planar_3link"},
+        "env": {"max_steps": 25, "tolerance": 3.0},
+        "observation": {"joint_bins": 4, "angle": "absolute"},
+        "actions": {"step": 0.15},
+        "agent": {"epsilon": 0.2},
+    }
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     for dotted, v in (over or {}).items():

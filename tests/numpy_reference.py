@@ -49,6 +49,7 @@ def f32(x) -> np.ndarray:
 
 # -- robot ---------------------------------------------------------------------
 
+
 @dataclasses.dataclass
 class DHRobot:
     """Standard DH table of a serial chain, one float32 entry per joint."""
@@ -78,12 +79,15 @@ def robot_from_config(cfg: dict) -> DHRobot:
     if r["name"] == "scara":
         d4 = r["d4_max"]
         return DHRobot(
-            theta=f32([0, 0, 0, 0]), d=f32([0, 0, 0, 0]),
+            theta=f32([0, 0, 0, 0]),
+            d=f32([0, 0, 0, 0]),
             a=f32([SCARA_LINK_LENGTHS[0], SCARA_LINK_LENGTHS[1], 0, 0]),
             alpha=f32([0, np.pi, 0, 0]),
             prismatic=np.array([False, False, False, True]),
-            lower=f32([-np.pi, -np.pi, -np.pi, 0]), upper=f32([np.pi, np.pi, np.pi, d4]),
-            wrap=np.zeros(4, bool), home=f32([0, 0, 0, d4]),
+            lower=f32([-np.pi, -np.pi, -np.pi, 0]),
+            upper=f32([np.pi, np.pi, np.pi, d4]),
+            wrap=np.zeros(4, bool),
+            home=f32([0, 0, 0, d4]),
         )
     n = 3 if r["name"] == "planar_3link" else r["n_links"]
     lengths = r["lengths"]
@@ -92,34 +96,59 @@ def robot_from_config(cfg: dict) -> DHRobot:
         lengths = PLANAR_3LINK_LENGTHS if n == 3 else [sum(PLANAR_3LINK_LENGTHS) / n] * n
     zeros = f32(np.zeros(n))
     return DHRobot(
-        theta=zeros, d=zeros, a=f32(lengths), alpha=zeros,
+        theta=zeros,
+        d=zeros,
+        a=f32(lengths),
+        alpha=zeros,
         prismatic=np.zeros(n, bool),
-        lower=f32(np.full(n, -np.pi)), upper=f32(np.full(n, np.pi)),
-        wrap=np.full(n, r["joints"] == "continuous"), home=zeros,
+        lower=f32(np.full(n, -np.pi)),
+        upper=f32(np.full(n, np.pi)),
+        wrap=np.full(n, r["joints"] == "continuous"),
+        home=zeros,
     )
 
 
 # The PUMA 560 (standard DH, metres and radians) and its joint limits in degrees.
-PUMA560 = {"d": (0.6718, 0.0, 0.15005, 0.4318, 0.0, 0.0), "a": (0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
-           "alpha": (np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0),
-           "limits_deg": ((-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266))}
+PUMA560 = {
+    "d": (0.6718, 0.0, 0.15005, 0.4318, 0.0, 0.0),
+    "a": (0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
+    "alpha": (np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0),
+    "limits_deg": ((-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266)),
+}
 
 
 def dh_robot_from_config(r: dict) -> DHRobot:
     """A ``dh`` robot from its table in the config, or the PUMA 560."""
     if r["name"] == "puma560":
         lim = np.radians(np.asarray(PUMA560["limits_deg"], np.float64))
-        return DHRobot(theta=f32(np.zeros(6)), d=f32(PUMA560["d"]), a=f32(PUMA560["a"]), alpha=f32(PUMA560["alpha"]),
-                       prismatic=np.zeros(6, bool), lower=f32(lim[:, 0]), upper=f32(lim[:, 1]),
-                       wrap=np.zeros(6, bool), home=f32(np.zeros(6)))
+        return DHRobot(
+            theta=f32(np.zeros(6)),
+            d=f32(PUMA560["d"]),
+            a=f32(PUMA560["a"]),
+            alpha=f32(PUMA560["alpha"]),
+            prismatic=np.zeros(6, bool),
+            lower=f32(lim[:, 0]),
+            upper=f32(lim[:, 1]),
+            wrap=np.zeros(6, bool),
+            home=f32(np.zeros(6)),
+        )
     prismatic = np.asarray([c == "P" for c in r["joint_types"]])
     J = len(prismatic)
     row = lambda k: f32(np.broadcast_to(np.asarray(r[k], np.float64), (J,)))
     lower = row("lower") if r["lower"] is not None else f32(np.where(prismatic, 0.0, -np.pi))
     upper = row("upper") if r["upper"] is not None else f32(np.where(prismatic, 1.0, np.pi))
     home = row("home") if r["home"] is not None else f32(np.minimum(np.maximum(0.0, lower), upper))
-    return DHRobot(theta=row("theta"), d=row("d"), a=row("a"), alpha=row("alpha"), prismatic=prismatic,
-                   lower=lower, upper=upper, wrap=~prismatic & (r["joints"] == "continuous"), home=home)
+    return DHRobot(
+        theta=row("theta"),
+        d=row("d"),
+        a=row("a"),
+        alpha=row("alpha"),
+        prismatic=prismatic,
+        lower=lower,
+        upper=upper,
+        wrap=~prismatic & (r["joints"] == "continuous"),
+        home=home,
+    )
 
 
 def dh_product64(theta, d, a, alpha, prismatic, q):
@@ -128,8 +157,7 @@ def dh_product64(theta, d, a, alpha, prismatic, q):
     for i in range(len(a)):
         th = theta[i] + (0.0 if prismatic[i] else q[i])
         di = d[i] + (q[i] if prismatic[i] else 0.0)
-        Rz = np.array([[np.cos(th), -np.sin(th), 0, 0], [np.sin(th), np.cos(th), 0, 0],
-                       [0, 0, 1, 0], [0, 0, 0, 1]])
+        Rz = np.array([[np.cos(th), -np.sin(th), 0, 0], [np.sin(th), np.cos(th), 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
         Tz = np.eye(4)
         Tz[2, 3] = di
         Tx = np.eye(4)
@@ -144,12 +172,14 @@ def dh_matrix(theta, d, a, alpha) -> np.ndarray:
     """One standard DH link transform Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
     ct, st = np.cos(F32(theta)), np.sin(F32(theta))
     ca, sa = np.cos(F32(alpha)), np.sin(F32(alpha))
-    return f32([
-        [ct, -st * ca, st * sa, F32(a) * ct],
-        [st, ct * ca, -ct * sa, F32(a) * st],
-        [0.0, sa, ca, d],
-        [0.0, 0.0, 0.0, 1.0],
-    ])
+    return f32(
+        [
+            [ct, -st * ca, st * sa, F32(a) * ct],
+            [st, ct * ca, -ct * sa, F32(a) * st],
+            [0.0, sa, ca, d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def end_effector(robot: DHRobot, q: np.ndarray) -> np.ndarray:
@@ -186,6 +216,7 @@ def distance(goal: np.ndarray, pos: np.ndarray) -> np.float32:
 
 # -- notes on a run --------------------------------------------------------------
 
+
 @dataclasses.dataclass
 class Notes:
     """What a test needs to know about a run beyond its outputs.
@@ -209,6 +240,7 @@ class Notes:
 
 
 # -- observations ----------------------------------------------------------------
+
 
 def reaching_index(pos, goal, dead_zone, notes: Notes | None = None) -> int:
     """Sign of the goal error per axis with a dead zone, as 9 cx + 3 cy + cz."""
@@ -268,6 +300,7 @@ def n_states(n_bins) -> int:
 
 # -- rewards ---------------------------------------------------------------------
 
+
 @dataclasses.dataclass
 class RewardCfg:
     """The [reward] section in float32, the split betas and exponents
@@ -295,12 +328,20 @@ def reward_from_config(cfg: dict) -> RewardCfg:
     rw = cfg["reward"]
     pick = lambda k, fallback: F32(rw[k] if rw[k] is not None else rw[fallback])
     return RewardCfg(
-        kind=rw["kind"], goal_beta=pick("goal_beta", "beta"), goal_n=pick("goal_n", "n"),
-        step_beta=pick("step_beta", "beta"), step_n=pick("step_n", "n"),
-        step_eps=F32(rw["epsilon"]), elbow_offset=F32(rw["elbow_offset"]),
-        elbow_gain=F32(rw["elbow_gain"]), goal_value=F32(rw["goal_value"]),
-        step_value=F32(rw["step_value"]), fail_value=F32(rw["fail_value"]),
-        shaping=bool(rw["shaping"]), shaping_beta=F32(rw["shaping_beta"]), shaping_n=F32(rw["shaping_n"]),
+        kind=rw["kind"],
+        goal_beta=pick("goal_beta", "beta"),
+        goal_n=pick("goal_n", "n"),
+        step_beta=pick("step_beta", "beta"),
+        step_n=pick("step_n", "n"),
+        step_eps=F32(rw["epsilon"]),
+        elbow_offset=F32(rw["elbow_offset"]),
+        elbow_gain=F32(rw["elbow_gain"]),
+        goal_value=F32(rw["goal_value"]),
+        step_value=F32(rw["step_value"]),
+        fail_value=F32(rw["fail_value"]),
+        shaping=bool(rw["shaping"]),
+        shaping_beta=F32(rw["shaping_beta"]),
+        shaping_n=F32(rw["shaping_n"]),
         # Unset: the agent's gamma (Ng et al.'s policy-invariant shaping).
         shaping_gamma=F32(cfg["agent"]["gamma"] if rw["shaping_gamma"] is None else rw["shaping_gamma"]),
     )
@@ -346,6 +387,7 @@ def shaping_term(p: RewardCfg, d_prev, d, reached: bool) -> np.float32:
 
 # -- agents ----------------------------------------------------------------------
 
+
 def schedule(init, decay, floor, episode: int) -> np.float32:
     """max(init * decay**episode, floor) in float32."""
     v = F32(F32(init) * np.power(F32(decay), F32(episode)))
@@ -354,7 +396,7 @@ def schedule(init, decay, floor, episode: int) -> np.float32:
 
 def uniform(word) -> np.float32:
     """A uniform in [0, 1) from a word's 24 high bits."""
-    return F32(F32(int(word) >> 8) * F32(2.0 ** -24))
+    return F32(F32(int(word) >> 8) * F32(2.0**-24))
 
 
 def explores(word, eps, notes: Notes | None) -> bool:
@@ -379,8 +421,14 @@ def tied_maxima(row: np.ndarray, tie_break: str, notes: Notes | None, exact_q: b
     return ties
 
 
-def epsilon_greedy(row: np.ndarray, eps: np.float32, word: int, tie_break: str = "random",
-                   notes: Notes | None = None, exact_q: bool = False) -> int:
+def epsilon_greedy(
+    row: np.ndarray,
+    eps: np.float32,
+    word: int,
+    tie_break: str = "random",
+    notes: Notes | None = None,
+    exact_q: bool = False,
+) -> int:
     """Explore when the high 16 bits / 2^16 < eps; the low 16 bits pick, by
     multiply-shift, the random action or which of the tied greedy actions
     (the first of them with ``tie_break == "first"``).
@@ -395,14 +443,22 @@ def epsilon_greedy(row: np.ndarray, eps: np.float32, word: int, tie_break: str =
     return ties[0] if tie_break == "first" else ties[(lo * len(ties)) >> 16]
 
 
-def joint_epsilon_greedy(row: np.ndarray, eps: np.float32, words, J: int, A: int, tie_break: str,
-                         notes: Notes | None = None, exact_q: bool = False) -> int:
+def joint_epsilon_greedy(
+    row: np.ndarray,
+    eps: np.float32,
+    words,
+    J: int,
+    A: int,
+    tie_break: str,
+    notes: Notes | None = None,
+    exact_q: bool = False,
+) -> int:
     """The centralized agent's joint action from J + 1 words: word 0's high
     bits decide exploration; an exploring joint action takes each joint's
     digit from word j's low 16 bits; a greedy one picks among the tied
     maxima with word J's 24 high bits (or takes the first)."""
     if explores(words[0], eps, notes):
-        return sum((((int(words[j]) & 0xFFFF) * A) >> 16) * A ** j for j in range(J))
+        return sum((((int(words[j]) & 0xFFFF) * A) >> 16) * A**j for j in range(J))
     ties = tied_maxima(row, tie_break, notes, exact_q)
     if tie_break == "first":
         return ties[0]
@@ -432,6 +488,7 @@ def leniency(temperature, k) -> np.float32:
 
 
 # -- a run -----------------------------------------------------------------------
+
 
 @dataclasses.dataclass
 class ReferenceResult:
@@ -483,8 +540,18 @@ def numpy_words(key_data, index: int, n_words: int) -> np.ndarray:
     return _peer_words(np.asarray(key_data, np.uint32)[None], int(index), int(n_words))[0]
 
 
-EVENTS = ("explored", "informed_greedy", "tie_to_first", "limited", "elbow_blocked", "negative_rate",
-          "forgiven", "applied_negative", "goal_bootstrap", "shaped")
+EVENTS = (
+    "explored",
+    "informed_greedy",
+    "tie_to_first",
+    "limited",
+    "elbow_blocked",
+    "negative_rate",
+    "forgiven",
+    "applied_negative",
+    "goal_bootstrap",
+    "shaped",
+)
 MAX_TARGET = ("q_learning", "hysteretic_q", "lenient")
 
 
@@ -519,7 +586,7 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
     lenient_k, lenient_decay = F32(ag["lenient_k"]), F32(ag["lenient_decay"])
     # Tables: J agents over 27 nb states and A actions, or one agent over
     # 27 nb^J product states and A^J joint actions.
-    N, S, AA = (1, 27 * nb ** J, A ** J) if central else (J, n_states(n_bins), A)
+    N, S, AA = (1, 27 * nb**J, A**J) if central else (J, n_states(n_bins), A)
     W = J + 1 if central else J  # words of a selection
     n_words = W + (N if learner == "lenient" else 0)
 
@@ -534,8 +601,7 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
         if goal_mode == "joints":
             return end_effector(robot, f32(g_lo + u * f32(g_hi - g_lo)))
         r = F32(F32(env["goal_r_low"]) + u[0] * F32(F32(env["goal_r_high"]) - F32(env["goal_r_low"])))
-        phi = F32(F32(env["goal_phi_low"])
-                  + u[1] * F32(F32(env["goal_phi_high"]) - F32(env["goal_phi_low"])))
+        phi = F32(F32(env["goal_phi_low"]) + u[1] * F32(F32(env["goal_phi_high"]) - F32(env["goal_phi_low"])))
         x, y = F32(r * np.cos(phi)), F32(r * np.sin(phi))
         if env["first_quadrant"]:
             x, y = abs(x), abs(y)
@@ -547,8 +613,7 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
     # Discrete rewards with a constant alpha, no shaping and a plain target
     # give Q values built from the same float32 adds and multiplies in both
     # programs.
-    exact_q = (rew.kind == "discrete" and ag["alpha_decay"] == 1.0 and not rew.shaping
-               and learner != "expected_sarsa")
+    exact_q = rew.kind == "discrete" and ag["alpha_decay"] == 1.0 and not rew.shaping and learner != "expected_sarsa"
 
     def states(per_joint: list[int]) -> list[int]:
         """Each table's state: the agent's own, or the product state (the
@@ -556,10 +621,10 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
         if not central:
             return per_joint
         g = per_joint[0] // nb
-        return [g * nb ** J + sum((per_joint[j] % nb) * nb ** j for j in range(J))]
+        return [g * nb**J + sum((per_joint[j] % nb) * nb**j for j in range(J))]
 
     def joint_actions(a: list[int]) -> list[int]:
-        return [(a[0] // A ** j) % A for j in range(J)] if central else list(a)
+        return [(a[0] // A**j) % A for j in range(J)] if central else list(a)
 
     def select(Q, s, eps, words) -> list[int]:
         if central:
@@ -663,8 +728,16 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
         actions.append(np.asarray(acts, np.int32))
 
     return ReferenceResult(
-        steps=out_steps, success=out_success, returns=out_returns, final_distance=out_final,
-        start_distance=out_start, total_steps=int(out_steps.sum()), q_tables=Q, goals=goals,
-        trajectories=trajectories, actions=actions,
-        margins=notes.margins, events=notes.events,
+        steps=out_steps,
+        success=out_success,
+        returns=out_returns,
+        final_distance=out_final,
+        start_distance=out_start,
+        total_steps=int(out_steps.sum()),
+        q_tables=Q,
+        goals=goals,
+        trajectories=trajectories,
+        actions=actions,
+        margins=notes.margins,
+        events=notes.events,
     )

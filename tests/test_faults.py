@@ -61,11 +61,9 @@ def launch(folder: Path):
     if resume:
         cmd += ["--resume", str(folder)]
     else:
-        cmd += ["--config", SMOKE, *[a for s in SETS for a in ("--set", s)], "--chunk-runs", "4",
-                "--out", str(folder)]
+        cmd += ["--config", SMOKE, *[a for s in SETS for a in ("--set", s)], "--chunk-runs", "4", "--out", str(folder)]
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def n_chunks(folder: Path) -> int:

@@ -26,8 +26,9 @@ GIT_ID = ("-c", "user.name=test", "-c", "user.email=test@example.invalid", "-c",
 
 def git(folder: Path, *args: str) -> str:
     env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
-    return subprocess.run(["git", "-C", str(folder), *GIT_ID, *args], check=True, capture_output=True, text=True,
-                          env=env).stdout.strip()
+    return subprocess.run(
+        ["git", "-C", str(folder), *GIT_ID, *args], check=True, capture_output=True, text=True, env=env
+    ).stdout.strip()
 
 
 def fake_package(folder: Path) -> Path:
@@ -46,6 +47,7 @@ def new_repo(folder: Path) -> Path:
 
 
 # -- the git revision --------------------------------------------------------------------
+
 
 def test_git_revision_of_a_checkout_that_tracks_the_package(tmp_path):
     repo = new_repo(tmp_path / "checkout")
@@ -116,6 +118,7 @@ def test_git_revision_of_this_checkout():
 
 # -- the wheel -----------------------------------------------------------------------------
 
+
 def test_console_scripts_are_the_commands(monkeypatch, capsys):
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert set(scripts) == {"dmarl-sweep", "dmarl-control", "dmarl-plots", "dmarl-export"}
@@ -178,13 +181,35 @@ def test_wheel_installs_and_runs_from_any_folder(tmp_path):
     env["JAX_PLATFORMS"] = "cpu"
 
     def run(cmd, cwd, timeout=120):
-        p = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True,
-                           timeout=timeout, stdin=subprocess.DEVNULL, check=False)
+        p = subprocess.run(
+            [str(c) for c in cmd],
+            cwd=cwd,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            stdin=subprocess.DEVNULL,
+            check=False,
+        )
         assert p.returncode == 0, f"{cmd}: exit {p.returncode}\n{p.stdout[-2000:]}\n{p.stderr[-4000:]}"
         return p
 
-    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index", "-q",
-         "-w", wheels, src], cwd=tmp_path)
+    run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-q",
+            "-w",
+            wheels,
+            src,
+        ],
+        cwd=tmp_path,
+    )
     (wheel,) = wheels.glob("dmarl_jax-*.whl")
 
     project = new_repo(tmp_path / "project")
@@ -194,23 +219,47 @@ def test_wheel_installs_and_runs_from_any_folder(tmp_path):
     venv = project / ".venv"
     run([sys.executable, "-m", "venv", "--without-pip", venv], cwd=project)
     python = venv / "bin" / "python"
-    run([sys.executable, "-m", "pip", "--python", python, "install", "--no-deps", "--no-index", "-q", wheel],
-        cwd=project)
+    run(
+        [sys.executable, "-m", "pip", "--python", python, "install", "--no-deps", "--no-index", "-q", wheel],
+        cwd=project,
+    )
     site = run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=project)
     purelib = Path(site.stdout.strip())
     (purelib / "parent_environment.pth").write_text("".join(f"{p}\n" for p in site_folders()))
 
-    where = run([python, "-c", ("import json, sys, dmarl_jax; from dmarl_jax import config; "
-                                "print(json.dumps([dmarl_jax.__file__, str(config.shipped_folder()), sys.path]))")],
-                cwd=project)
+    where = run(
+        [
+            python,
+            "-c",
+            (
+                "import json, sys, dmarl_jax; from dmarl_jax import config; "
+                "print(json.dumps([dmarl_jax.__file__, str(config.shipped_folder()), sys.path]))"
+            ),
+        ],
+        cwd=project,
+    )
     module, configs, path = json.loads(where.stdout)
     assert Path(module).resolve().is_relative_to(venv.resolve()), module
     assert Path(configs).resolve() == (purelib / "dmarl_jax" / "configs").resolve()
     assert str(ROOT) not in [str(Path(p).resolve()) for p in path if p], path
 
     out = project / "out"
-    p = run([python, "-m", "dmarl_jax.sweep", "--config", "smoke", "--set", "experiment.restarts=2", "--out", out,
-             "--quiet"], cwd=project, timeout=300)
+    p = run(
+        [
+            python,
+            "-m",
+            "dmarl_jax.sweep",
+            "--config",
+            "smoke",
+            "--set",
+            "experiment.restarts=2",
+            "--out",
+            out,
+            "--quiet",
+        ],
+        cwd=project,
+        timeout=300,
+    )
     assert f"results written to {out}" in p.stdout
     loaded = store.load(out)  # every file checked against meta.json
     assert loaded["meta"]["complete"] is True
@@ -223,30 +272,41 @@ def test_wheel_installs_and_runs_from_any_folder(tmp_path):
     assert [line.split()[0] for line in listed.stdout.splitlines()] == C.shipped()
     for script in ("dmarl-control", "dmarl-plots", "dmarl-export"):
         assert "usage:" in run([venv / "bin" / script, "--help"], cwd=project).stdout
-    loads = run([python, "-c", "from dmarl_jax import config; print(config.load('paper_scara')['robot']['name'])"],
-                cwd=project)
+    loads = run(
+        [python, "-c", "from dmarl_jax import config; print(config.load('paper_scara')['robot']['name'])"], cwd=project
+    )
     assert loads.stdout.strip() == "scara"
-    files = run([python, "-c", ("from importlib import metadata; d = metadata.distribution('dmarl_jax'); "
-                                "print(d.metadata['License-Expression']); print(sorted(str(f) for f in d.files))")],
-                cwd=project)
+    files = run(
+        [
+            python,
+            "-c",
+            (
+                "from importlib import metadata; d = metadata.distribution('dmarl_jax'); "
+                "print(d.metadata['License-Expression']); print(sorted(str(f) for f in d.files))"
+            ),
+        ],
+        cwd=project,
+    )
     assert files.stdout.splitlines()[0] == "MIT"
     assert "dmarl_jax/py.typed" in files.stdout and "licenses/LICENSE" in files.stdout
 
     # dmarl_jax.make, gymnax's wrappers, and Gymnasium's registration and checker, from the installed wheel.
-    ecosystem = "\n".join([
-        "import jax, dmarl_jax",
-        "from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper",
-        "env, p = dmarl_jax.make('paper_scara', observation={'kind': 'continuous'})",
-        "w = LogWrapper(FlattenObservationWrapper(env))",
-        "obs, st = w.reset(jax.random.key(0), p)",
-        "a = env.action_space(p).sample(jax.random.key(1))",
-        "obs, st, r, term, trunc, info = w.step(jax.random.key(2), st, a, p)",
-        "import gymnasium, dmarl_jax.interop.gymnasium_env",
-        "from gymnasium.utils.env_checker import check_env",
-        "e = gymnasium.make('dmarl_jax/paper_scara-v0')",
-        "check_env(e.unwrapped)",
-        "print(env.name, obs.shape[0], e.spec.id, dmarl_jax.__file__)",
-    ])
+    ecosystem = "\n".join(
+        [
+            "import jax, dmarl_jax",
+            "from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper",
+            "env, p = dmarl_jax.make('paper_scara', observation={'kind': 'continuous'})",
+            "w = LogWrapper(FlattenObservationWrapper(env))",
+            "obs, st = w.reset(jax.random.key(0), p)",
+            "a = env.action_space(p).sample(jax.random.key(1))",
+            "obs, st, r, term, trunc, info = w.step(jax.random.key(2), st, a, p)",
+            "import gymnasium, dmarl_jax.interop.gymnasium_env",
+            "from gymnasium.utils.env_checker import check_env",
+            "e = gymnasium.make('dmarl_jax/paper_scara-v0')",
+            "check_env(e.unwrapped)",
+            "print(env.name, obs.shape[0], e.spec.id, dmarl_jax.__file__)",
+        ]
+    )
     p = run([python, "-W", "error", "-c", ecosystem], cwd=project, timeout=300)
     name, n_obs, env_id, module = p.stdout.split()
     assert (name, n_obs, env_id) == ("paper_scara", "17", "dmarl_jax/paper_scara-v0")

@@ -42,8 +42,11 @@ def f():
 # %% a titled cell
 f()
 """
-    assert load_builder().parse(text) == [("markdown", "# Title\n\ntext with $x$"),
-                                          ("code", "x = 1\n\n\ndef f():\n    return x"), ("code", "f()")]
+    assert load_builder().parse(text) == [
+        ("markdown", "# Title\n\ntext with $x$"),
+        ("code", "x = 1\n\n\ndef f():\n    return x"),
+        ("code", "f()"),
+    ]
     with pytest.raises(ValueError, match="line 1: text before"):
         load_builder().parse("import os\n# %%\n")
     with pytest.raises(ValueError, match="line 3: a Markdown cell's lines must be comments"):
@@ -69,11 +72,16 @@ def test_notebook_executes_quick(monkeypatch, tmp_path):
     monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true")
     monkeypatch.delenv("MPLBACKEND", raising=False)  # the kernel draws inline, as in Jupyter
     nb = nbformat.read(NOTEBOOK, as_version=4)
-    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
+    client = nbclient.NotebookClient(
+        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
     client.execute()
-    text = "\n".join(o.get("text", "") + str(o.get("data", {}).get("text/markdown", ""))
-                     for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    text = "\n".join(
+        o.get("text", "") + str(o.get("data", {}).get("text/markdown", ""))
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.outputs
+    )
     assert "QUICK=True" in text
     assert "**Quick setting" in text and "**Shapes.**" in text and "**Common beta.**" in text
     assert "**planar, n x beta.**" in text and "**scara, discrete vs continuous.**" in text

@@ -64,8 +64,18 @@ def test_safe_power_is_monotone_in_distance():
 
 
 def p_reward(**kw):
-    base = dict(goal_beta=1.0, goal_n=2.0, step_beta=1.0, step_n=2.0, step_eps=0.0, elbow_offset=10.0,
-                elbow_gain=0.1, goal_value=1.0, step_value=0.0, fail_value=-1.0)
+    base = dict(
+        goal_beta=1.0,
+        goal_n=2.0,
+        step_beta=1.0,
+        step_n=2.0,
+        step_eps=0.0,
+        elbow_offset=10.0,
+        elbow_gain=0.1,
+        goal_value=1.0,
+        step_value=0.0,
+        fail_value=-1.0,
+    )
     base.update(kw)
     return rewards.RewardParams(**{k: jnp.float32(v) for k, v in base.items()})
 
@@ -86,8 +96,12 @@ def test_every_reward_kind_is_finite_at_extreme_distances(kind, n, loud_floats):
 
 
 def tiny(**sections):
-    raw = {"experiment": {"episodes": 3, "restarts": 2}, "env": {"max_steps": 20, "tolerance": 2.0},
-           "actions": {"step": 0.1}, "agent": {"epsilon": 0.2}}
+    raw = {
+        "experiment": {"episodes": 3, "restarts": 2},
+        "env": {"max_steps": 20, "tolerance": 2.0},
+        "actions": {"step": 0.1},
+        "agent": {"epsilon": 0.2},
+    }
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     return C.validate(raw)
@@ -119,15 +133,20 @@ def test_debug_flags_are_restored():
 CASES = {
     # eq. (5) with n = 30 saturates at 2**115 far from the goal (d > 14).
     "continuous_n30": dict(reward={"n": 30.0}),
-    "authors_n30": dict(robot={"name": "scara"}, reward={"kind": "authors", "goal_beta": 1e8, "goal_n": 2.0,
-                                                         "step_beta": 1e-4, "step_n": 30.0}),
+    "authors_n30": dict(
+        robot={"name": "scara"},
+        reward={"kind": "authors", "goal_beta": 1e8, "goal_n": 2.0, "step_beta": 1e-4, "step_n": 30.0},
+    ),
     "discrete": dict(reward={"kind": "discrete"}),
     "q_learning_n64": dict(reward={"n": 64.0}, agent={"learner": "q_learning"}),
     "hysteretic_gamma0": dict(reward={"n": 5.0, "beta": 1e30}, agent={"learner": "hysteretic", "gamma": 0.0}),
     # Every distance tiny: the goal is the home pose, steps of 1e-6 rad,
     # tolerance 1e-9 (rarely reached), so d^30 underflows to 0 each step.
-    "tiny_d": dict(env={"goal_q_low": [0.0, 0.0, 0.0], "goal_q_high": [0.0, 0.0, 0.0], "tolerance": 1e-9},
-                   actions={"step": 1e-6}, reward={"n": 30.0, "epsilon": 1e-3}),
+    "tiny_d": dict(
+        env={"goal_q_low": [0.0, 0.0, 0.0], "goal_q_high": [0.0, 0.0, 0.0], "tolerance": 1e-9},
+        actions={"step": 1e-6},
+        reward={"n": 30.0, "epsilon": 1e-3},
+    ),
 }
 
 
@@ -143,8 +162,12 @@ def test_largest_accepted_q_growth_stays_finite(loud_floats):
     # Saturated rewards (2**115 per step) with alpha = gamma = 1: the bound
     # R + 2 (alpha R T) < F32_MAX / 2 admits T of about 2000 updates. Run
     # right at that edge; one more episode of 400 steps would be refused.
-    sections = dict(reward={"n": 64.0}, agent={"alpha": 1.0, "gamma": 1.0, "epsilon": 0.5},
-                    env={"max_steps": 400, "tolerance": 1e-3}, experiment={"episodes": 5})
+    sections = dict(
+        reward={"n": 64.0},
+        agent={"alpha": 1.0, "gamma": 1.0, "epsilon": 0.5},
+        env={"max_steps": 400, "tolerance": 1e-3},
+        experiment={"episodes": 5},
+    )
     cfg = tiny(**sections)
     out = run_batch(cfg)
     assert_all_finite(out)

@@ -48,48 +48,89 @@ CASES = {
     # start, goal index only, eq. (4)/(5) with beta 1, n 2, SARSA), shortened
     # and with larger steps so that some of the 40-step episodes succeed.
     "planar_paper_like": (
-        {"experiment": {"episodes": 5},
-         "env": {"max_steps": 40, "tolerance": 2.0, "goal": "annulus", "goal_r_low": 8.98,
-                 "goal_r_high": 23.375, "first_quadrant": True, "goal_z": 0.0},
-         "actions": {"step": 0.05}, "agent": {"gamma": 0.9, "epsilon": 0.1}},
-        10),
+        {
+            "experiment": {"episodes": 5},
+            "env": {
+                "max_steps": 40,
+                "tolerance": 2.0,
+                "goal": "annulus",
+                "goal_r_low": 8.98,
+                "goal_r_high": 23.375,
+                "first_quadrant": True,
+                "goal_z": 0.0,
+            },
+            "actions": {"step": 0.05},
+            "agent": {"gamma": 0.9, "epsilon": 0.1},
+        },
+        10,
+    ),
     # The authors' SCARA protocol (elbow-penalised reward 1e8/(1+d^2) and
     # -1e-4 d^5, success only with the elbow >= 0, goal z of the home pose,
     # gamma 1), with 2 bins per joint (the prismatic one over its range).
     "scara_authors_bins": (
-        {"experiment": {"episodes": 5}, "robot": {"name": "scara"},
-         "env": {"max_steps": 40, "tolerance": 4.0, "goal": "annulus", "goal_r_low": 20.0,
-                 "goal_r_high": 38.0, "first_quadrant": True, "goal_z": "home"},
-         "reward": {"kind": "authors", "goal_beta": 1e8, "goal_n": 2.0, "step_beta": 1e-4,
-                    "step_n": 5.0},
-         "observation": {"joint_bins": 2}, "actions": {"step": [0.05, 0.05, 0.05, 0.5]},
-         "agent": {"epsilon": 0.1}},
-        0),
+        {
+            "experiment": {"episodes": 5},
+            "robot": {"name": "scara"},
+            "env": {
+                "max_steps": 40,
+                "tolerance": 4.0,
+                "goal": "annulus",
+                "goal_r_low": 20.0,
+                "goal_r_high": 38.0,
+                "first_quadrant": True,
+                "goal_z": "home",
+            },
+            "reward": {"kind": "authors", "goal_beta": 1e8, "goal_n": 2.0, "step_beta": 1e-4, "step_n": 5.0},
+            "observation": {"joint_bins": 2},
+            "actions": {"step": [0.05, 0.05, 0.05, 0.5]},
+            "agent": {"epsilon": 0.1},
+        },
+        0,
+    ),
     # The SCARA paper protocol as configs/paper_scara.toml runs it (the goal
     # reaching index only), shortened, with larger steps; the elbow blocks
     # some arrivals within the tolerance and the clipped joints reach their
     # limits.
     "scara_paper_like": (
-        {"experiment": {"episodes": 5}, "robot": {"name": "scara"},
-         "env": {"max_steps": 40, "tolerance": 4.0, "goal": "annulus", "goal_r_low": 20.0,
-                 "goal_r_high": 38.0, "first_quadrant": True, "goal_z": "home"},
-         "reward": {"kind": "authors", "goal_beta": 1e8, "goal_n": 2.0, "step_beta": 1e-4,
-                    "step_n": 5.0},
-         "actions": {"step": [0.05, 0.05, 0.05, 0.5]}, "agent": {"epsilon": 0.1}},
-        6),
+        {
+            "experiment": {"episodes": 5},
+            "robot": {"name": "scara"},
+            "env": {
+                "max_steps": 40,
+                "tolerance": 4.0,
+                "goal": "annulus",
+                "goal_r_low": 20.0,
+                "goal_r_high": 38.0,
+                "first_quadrant": True,
+                "goal_z": "home",
+            },
+            "reward": {"kind": "authors", "goal_beta": 1e8, "goal_n": 2.0, "step_beta": 1e-4, "step_n": 5.0},
+            "actions": {"step": [0.05, 0.05, 0.05, 0.5]},
+            "agent": {"epsilon": 0.1},
+        },
+        6,
+    ),
     # Clipped joints, joint-space goals from a box, episodes continuing from
     # the last pose, link-orientation bins, a dead zone, discrete rewards
     # (exact Q values: ties must be broken alike), Q-learning.
     "planar_discrete_continue_q_learning": (
-        {"experiment": {"episodes": 5}, "robot": {"joints": "clipped"},
-         "env": {"max_steps": 40, "tolerance": 2.0, "start": "continue",
-                 "goal_q_low": [-1.5, -1.5, -1.5], "goal_q_high": [1.5, 1.5, 1.5]},
-         "reward": {"kind": "discrete", "step_value": -0.1},
-         "observation": {"joint_bins": 4, "angle": "absolute", "dead_zone": 0.5},
-         "actions": {"step": 0.3, "increments": [-1.0, 0.0, 1.0]},
-         "agent": {"learner": "q_learning", "epsilon": 0.3, "epsilon_decay": 0.8, "alpha": 0.5,
-                   "gamma": 0.9}},
-        0),
+        {
+            "experiment": {"episodes": 5},
+            "robot": {"joints": "clipped"},
+            "env": {
+                "max_steps": 40,
+                "tolerance": 2.0,
+                "start": "continue",
+                "goal_q_low": [-1.5, -1.5, -1.5],
+                "goal_q_high": [1.5, 1.5, 1.5],
+            },
+            "reward": {"kind": "discrete", "step_value": -0.1},
+            "observation": {"joint_bins": 4, "angle": "absolute", "dead_zone": 0.5},
+            "actions": {"step": 0.3, "increments": [-1.0, 0.0, 1.0]},
+            "agent": {"learner": "q_learning", "epsilon": 0.3, "epsilon_decay": 0.8, "alpha": 0.5, "gamma": 0.9},
+        },
+        0,
+    ),
 }
 
 # Checked against the reference only (no library compile, to keep the file
@@ -98,24 +139,38 @@ REFERENCE_ONLY = {
     # A 4-link chain, hysteretic rates, split betas with a non-integer step
     # exponent, eq. (5)'s epsilon and an optimistic q_init.
     "chain_hysteretic": (
-        {"experiment": {"episodes": 5}, "robot": {"name": "planar_chain", "n_links": 4},
-         "env": {"max_steps": 40, "tolerance": 2.0, "goal_q_low": [-1.0] * 4, "goal_q_high": [1.0] * 4},
-         "reward": {"beta": 0.01, "step_n": 1.5, "epsilon": 1.0, "goal_beta": 10.0},
-         "observation": {"joint_bins": 3, "angle": "relative"}, "actions": {"step": 0.3},
-         "agent": {"learner": "hysteretic", "alpha": 0.4, "alpha_neg": 0.05, "epsilon": 0.1,
-                   "q_init": 1.0}},
-        3),
+        {
+            "experiment": {"episodes": 5},
+            "robot": {"name": "planar_chain", "n_links": 4},
+            "env": {"max_steps": 40, "tolerance": 2.0, "goal_q_low": [-1.0] * 4, "goal_q_high": [1.0] * 4},
+            "reward": {"beta": 0.01, "step_n": 1.5, "epsilon": 1.0, "goal_beta": 10.0},
+            "observation": {"joint_bins": 3, "angle": "relative"},
+            "actions": {"step": 0.3},
+            "agent": {"learner": "hysteretic", "alpha": 0.4, "alpha_neg": 0.05, "epsilon": 0.1, "q_init": 1.0},
+        },
+        3,
+    ),
     # Increments of up to 4 rad (the fast wrap's wide range) and of 10 rad
     # (beyond it: NumPy's mod), with a dead zone.
     "planar_wide_wrap": (
-        {"experiment": {"episodes": 5}, "env": {"max_steps": 40, "tolerance": 3.0},
-         "observation": {"dead_zone": 0.5}, "actions": {"step": [0.05, 0.5, 2.0]},
-         "agent": {"epsilon": 0.2}},
-        0),
+        {
+            "experiment": {"episodes": 5},
+            "env": {"max_steps": 40, "tolerance": 3.0},
+            "observation": {"dead_zone": 0.5},
+            "actions": {"step": [0.05, 0.5, 2.0]},
+            "agent": {"epsilon": 0.2},
+        },
+        0,
+    ),
     "planar_mod_wrap": (
-        {"experiment": {"episodes": 5}, "env": {"max_steps": 40, "tolerance": 3.0},
-         "actions": {"step": [0.05, 0.5, 5.0]}, "agent": {"epsilon": 0.2}},
-        0),
+        {
+            "experiment": {"episodes": 5},
+            "env": {"max_steps": 40, "tolerance": 3.0},
+            "actions": {"step": [0.05, 0.5, 5.0]},
+            "agent": {"epsilon": 0.2},
+        },
+        0,
+    ),
 }
 
 
@@ -152,20 +207,25 @@ def _assert_same(out, expect, label):
     np.testing.assert_array_equal(out.success, expect.success, err_msg=label)
     np.testing.assert_array_equal(out.total_steps, expect.total_steps, err_msg=label)
     for name in ("returns", "final_distance", "start_distance"):
-        np.testing.assert_allclose(getattr(out, name), getattr(expect, name), rtol=1e-4, atol=1e-4,
-                                   err_msg=f"{label} {name}")
+        np.testing.assert_allclose(
+            getattr(out, name), getattr(expect, name), rtol=1e-4, atol=1e-4, err_msg=f"{label} {name}"
+        )
     scale = max(float(np.max(np.abs(expect.q_tables))), 1.0)
-    np.testing.assert_allclose(out.q_tables, expect.q_tables, rtol=1e-4, atol=1e-5 * scale,
-                               err_msg=f"{label} q_tables")
+    np.testing.assert_allclose(out.q_tables, expect.q_tables, rtol=1e-4, atol=1e-5 * scale, err_msg=f"{label} q_tables")
 
 
 def _stack(runs):
     """The reference's runs as one result with a batch axis."""
     get = lambda name: np.stack([getattr(r, name) for r in runs])
-    return common.PeerResult(steps=get("steps"), success=get("success"), returns=get("returns"),
-                             final_distance=get("final_distance"), start_distance=get("start_distance"),
-                             total_steps=np.asarray([r.total_steps for r in runs]),
-                             q_tables=get("q_tables"))
+    return common.PeerResult(
+        steps=get("steps"),
+        success=get("success"),
+        returns=get("returns"),
+        final_distance=get("final_distance"),
+        start_distance=get("start_distance"),
+        total_steps=np.asarray([r.total_steps for r in runs]),
+        q_tables=get("q_tables"),
+    )
 
 
 def _assert_not_vacuous(result, events, label):
@@ -297,8 +357,10 @@ def test_peers_match_reference(case):
 
 def test_wrap_paths_are_the_cases():
     """The wrap cases above take the wrap paths they are named after."""
-    kinds = {case: numpy_batch.BatchPeer(config.validate(REFERENCE_ONLY[case][0])).wrap_kind
-             for case in ("planar_wide_wrap", "planar_mod_wrap")}
+    kinds = {
+        case: numpy_batch.BatchPeer(config.validate(REFERENCE_ONLY[case][0])).wrap_kind
+        for case in ("planar_wide_wrap", "planar_mod_wrap")
+    }
     assert kinds == {"planar_wide_wrap": "wide", "planar_mod_wrap": "mod"}
     assert numpy_batch.BatchPeer(config.validate(CASES["planar_paper_like"][0])).wrap_kind == "narrow"
 
@@ -336,7 +398,7 @@ def test_words_are_the_librarys():
         # Chunks of three consecutive draws: [draws, words, runs].
         for first in (0, 6):
             chunk = common.draw_chunk(key_data[:, 0], key_data[:, 1], int(index[first]), 3, n_words)
-            np.testing.assert_array_equal(chunk.transpose(2, 0, 1), lib[:, first:first + 3])
+            np.testing.assert_array_equal(chunk.transpose(2, 0, 1), lib[:, first : first + 3])
 
 
 def _angles():
@@ -345,8 +407,9 @@ def _angles():
     rng = np.random.default_rng(0)
     x = rng.uniform(-5 * np.pi, 5 * np.pi, 200_000).astype(np.float32)
     k = np.arange(-4, 5, dtype=np.float32)
-    edges = np.concatenate([k * common.PI, (k + np.float32(0.5)) * common.PI, k * common.TWO_PI,
-                            [np.float32(0.0), np.float32(-0.0)]]).astype(np.float32)
+    edges = np.concatenate(
+        [k * common.PI, (k + np.float32(0.5)) * common.PI, k * common.TWO_PI, [np.float32(0.0), np.float32(-0.0)]]
+    ).astype(np.float32)
     edges = edges[np.abs(edges) < np.float32(4.9 * np.pi)]
     near, up, down = [edges], edges, edges
     for _ in range(4):
@@ -363,8 +426,9 @@ def test_wrap_angle_is_numpy_mod_and_the_librarys():
     np.testing.assert_array_equal(expect.view(np.uint32), lib.view(np.uint32))
     np.testing.assert_array_equal(numpy_batch.wrap_angle(x).view(np.uint32), expect.view(np.uint32))
     narrow = np.abs(x) < np.float32(2.9 * np.pi)
-    np.testing.assert_array_equal(numpy_batch.wrap_angle(x[narrow], wide=False).view(np.uint32),
-                                  expect[narrow].view(np.uint32))
+    np.testing.assert_array_equal(
+        numpy_batch.wrap_angle(x[narrow], wide=False).view(np.uint32), expect[narrow].view(np.uint32)
+    )
     sample = x[::50]
     loop = np.asarray([python_loop.wrap_angle(float(v)) for v in sample], np.float32)
     np.testing.assert_array_equal(loop.view(np.uint32), expect[::50].view(np.uint32))

@@ -43,13 +43,19 @@ def f32(lo, hi):
 
 # -- forward kinematics ------------------------------------------------------------
 
+
 @st.composite
 def dh_chain(draw, J):
     """Random DH rows of J joints and a batch of 3 joint vectors."""
     angle = finite(-math.pi, math.pi)
     vec = lambda el: hnp.arrays(np.float64, J, elements=el)
-    rows = dict(theta=draw(vec(angle)), d=draw(vec(finite(-3, 3))), a=draw(vec(finite(0, 5))),
-                alpha=draw(vec(angle)), prismatic=draw(hnp.arrays(np.bool_, J)))
+    rows = dict(
+        theta=draw(vec(angle)),
+        d=draw(vec(finite(-3, 3))),
+        a=draw(vec(finite(0, 5))),
+        alpha=draw(vec(angle)),
+        prismatic=draw(hnp.arrays(np.bool_, J)),
+    )
     q = draw(hnp.arrays(np.float64, (3, J), elements=angle))
     return rows, q
 
@@ -68,16 +74,15 @@ def test_fk_of_random_dh_chains_matches_numpy_float64(J):
     @given(dh_chain(J))
     def check(chain):
         rows, q = chain
-        robot = robots.make_robot(**rows, lower=[-4.0] * J, upper=[4.0] * J, wrap=[False] * J,
-                                  home=[0.0] * J)
-        ref = np.stack([numpy_dh(rows["theta"], rows["d"], rows["a"], rows["alpha"], rows["prismatic"], x)
-                        for x in q])
+        robot = robots.make_robot(**rows, lower=[-4.0] * J, upper=[4.0] * J, wrap=[False] * J, home=[0.0] * J)
+        ref = np.stack([numpy_dh(rows["theta"], rows["d"], rows["a"], rows["alpha"], rows["prismatic"], x) for x in q])
         T = np.asarray(fk(robot, q.astype(np.float32)))
         # float32 error grows with the chain's size (lengths, offsets, slides).
         scale = 1 + np.abs(rows["a"]).sum() + np.abs(rows["d"]).sum() + np.abs(q).sum(-1).max()
         np.testing.assert_allclose(T, ref, atol=2e-6 * J * scale)
-        np.testing.assert_allclose(np.asarray(pos_fn(robot, q.astype(np.float32))), ref[:, :3, 3],
-                                   atol=2e-6 * J * scale)
+        np.testing.assert_allclose(
+            np.asarray(pos_fn(robot, q.astype(np.float32))), ref[:, :3, 3], atol=2e-6 * J * scale
+        )
         np.testing.assert_array_equal(np.asarray(frames_fn(robot, q.astype(np.float32)))[:, -1], T)
         np.testing.assert_allclose(np.linalg.det(T[:, :3, :3]), 1.0, atol=1e-5 * J)
 
@@ -107,32 +112,52 @@ def raw_configs(draw):
     reach = sum(robot["lengths"]) if "lengths" in robot else (40.0 if name == "scara" else 23.375)
     r_lo, r_hi = sorted(draw(st.lists(f32(0, reach), min_size=2, max_size=2)))
     goal_z = f32(-robot["d4_max"], 0.0) if name == "scara" else st.just(0.0)
-    env = {"max_steps": draw(st.integers(1, 2000)), "tolerance": draw(f32(1e-3, 10)),
-           "start": draw(st.sampled_from(["home", "continue"])),
-           "goal": draw(st.sampled_from(["joints", "annulus"])), "goal_r_low": r_lo, "goal_r_high": r_hi,
-           "first_quadrant": draw(st.booleans()),
-           "goal_z": draw(st.one_of(st.just("home"), goal_z))}
+    env = {
+        "max_steps": draw(st.integers(1, 2000)),
+        "tolerance": draw(f32(1e-3, 10)),
+        "start": draw(st.sampled_from(["home", "continue"])),
+        "goal": draw(st.sampled_from(["joints", "annulus"])),
+        "goal_r_low": r_lo,
+        "goal_r_high": r_hi,
+        "first_quadrant": draw(st.booleans()),
+        "goal_z": draw(st.one_of(st.just("home"), goal_z)),
+    }
     if draw(st.booleans()):
         lo = draw(st.lists(f32(-3, 0), min_size=J, max_size=J))
         env["goal_q_low"], env["goal_q_high"] = lo, [x + draw(f32(0, 3)) for x in lo]
     step = draw(st.one_of(f32(1e-4, 1), st.lists(f32(1e-4, 1), min_size=J, max_size=J)))
     raw = {
-        "experiment": {"name": draw(NAMES), "seed": draw(st.integers(0, 2**31 - 1)),
-                       "restarts": draw(st.integers(1, 100)), "episodes": draw(st.integers(1, 1000))},
-        "robot": robot, "env": env,
-        "observation": {"joint_bins": draw(st.integers(0, 16)),
-                        "angle": draw(st.sampled_from(["relative", "absolute"])),
-                        "dead_zone": draw(f32(0, 1))},
+        "experiment": {
+            "name": draw(NAMES),
+            "seed": draw(st.integers(0, 2**31 - 1)),
+            "restarts": draw(st.integers(1, 100)),
+            "episodes": draw(st.integers(1, 1000)),
+        },
+        "robot": robot,
+        "env": env,
+        "observation": {
+            "joint_bins": draw(st.integers(0, 16)),
+            "angle": draw(st.sampled_from(["relative", "absolute"])),
+            "dead_zone": draw(f32(0, 1)),
+        },
         "actions": {"increments": draw(st.lists(f32(-5, 5), min_size=1, max_size=7)), "step": step},
-        "reward": {"kind": draw(st.sampled_from(["continuous", "discrete", "authors"])),
-                   "beta": draw(f32(1e-6, 1e6)), "n": draw(f32(0, 8)), "epsilon": draw(f32(0, 10)),
-                   "elbow_joint": draw(st.integers(0, J - 1))},
-        "agent": {"learner": draw(st.sampled_from(learners.NAMES)),
-                  "architecture": "per_joint",
-                  "tie_break": draw(st.sampled_from(["random", "first"])),
-                  "bootstrap_terminal": draw(st.booleans()),
-                  "alpha": draw(f32(1e-3, 1)), "gamma": draw(f32(0, 1)),
-                  "epsilon": draw(f32(0, 1)), "q_init": draw(f32(-1e6, 1e6))},
+        "reward": {
+            "kind": draw(st.sampled_from(["continuous", "discrete", "authors"])),
+            "beta": draw(f32(1e-6, 1e6)),
+            "n": draw(f32(0, 8)),
+            "epsilon": draw(f32(0, 10)),
+            "elbow_joint": draw(st.integers(0, J - 1)),
+        },
+        "agent": {
+            "learner": draw(st.sampled_from(learners.NAMES)),
+            "architecture": "per_joint",
+            "tie_break": draw(st.sampled_from(["random", "first"])),
+            "bootstrap_terminal": draw(st.booleans()),
+            "alpha": draw(f32(1e-3, 1)),
+            "gamma": draw(f32(0, 1)),
+            "epsilon": draw(f32(0, 1)),
+            "q_init": draw(f32(-1e6, 1e6)),
+        },
         "metrics": {"definition": draw(st.sampled_from(list(metrics.DEFINITIONS)))},
     }
     if J <= 3 and draw(st.booleans()):
@@ -141,9 +166,12 @@ def raw_configs(draw):
         raw["observation"]["joint_bins"] = draw(st.integers(0, 2))
         raw["actions"]["increments"] = raw["actions"]["increments"][:5]
     if draw(st.booleans()):
-        raw["sweep"] = {"grid": {"agent.alpha": draw(st.lists(f32(1e-3, 1), min_size=1, max_size=3,
-                                                              unique=True)),
-                                 "reward.n": draw(st.lists(f32(0, 8), min_size=1, max_size=2, unique=True))}}
+        raw["sweep"] = {
+            "grid": {
+                "agent.alpha": draw(st.lists(f32(1e-3, 1), min_size=1, max_size=3, unique=True)),
+                "reward.n": draw(st.lists(f32(0, 8), min_size=1, max_size=2, unique=True)),
+            }
+        }
     return raw
 
 
@@ -171,10 +199,21 @@ def test_any_float32_range_value_survives_set_and_parse(x):
 
 REAL_KEYS = [(s, k) for s, fields in C.SCHEMA.items() for k in fields]
 CHOICES = sorted({str(c) for f in (f for fs in C.SCHEMA.values() for f in fs.values()) for c in f.choices or ()})
-SCALARS = st.one_of(st.none(), st.booleans(), st.integers(-2**70, 2**70), st.integers(0, 12), st.floats(),
-                    finite(0, 1), st.text(max_size=4), st.sampled_from(["home", *CHOICES]))
-VALUES = st.one_of(SCALARS, st.lists(SCALARS, max_size=4),
-                   st.dictionaries(st.sampled_from(["alpha", "agent", "x"]), SCALARS, max_size=2))
+SCALARS = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(2**70), 2**70),
+    st.integers(0, 12),
+    st.floats(),
+    finite(0, 1),
+    st.text(max_size=4),
+    st.sampled_from(["home", *CHOICES]),
+)
+VALUES = st.one_of(
+    SCALARS,
+    st.lists(SCALARS, max_size=4),
+    st.dictionaries(st.sampled_from(["alpha", "agent", "x"]), SCALARS, max_size=2),
+)
 
 
 @st.composite
@@ -184,21 +223,26 @@ def junk_configs(draw):
     for section, key in draw(st.lists(st.sampled_from(REAL_KEYS), max_size=5)):
         raw.setdefault(section, {})[key] = draw(VALUES)
     if draw(st.booleans()):
-        dotted = draw(st.lists(st.sampled_from([f"{s}.{k}" for s, k in REAL_KEYS] + ["agent", "a.b.c"]),
-                               min_size=1, max_size=3))
+        dotted = draw(
+            st.lists(st.sampled_from([f"{s}.{k}" for s, k in REAL_KEYS] + ["agent", "a.b.c"]), min_size=1, max_size=3)
+        )
         mode = draw(st.sampled_from(["grid", "settings", "random", "other"]))
         if mode == "grid":
             raw["sweep"] = {"grid": {d: draw(st.one_of(st.lists(SCALARS, max_size=3), SCALARS)) for d in dotted}}
         elif mode == "settings":
-            raw["sweep"] = {"settings": draw(st.one_of(
-                st.lists(st.fixed_dictionaries({d: SCALARS for d in dotted}), max_size=2), SCALARS))}
+            raw["sweep"] = {
+                "settings": draw(
+                    st.one_of(st.lists(st.fixed_dictionaries({d: SCALARS for d in dotted}), max_size=2), SCALARS)
+                )
+            }
         elif mode == "random":
             # None bounds included: the Python API can pass them (TOML has no null).
-            raw["sweep"] = {"random": {d: draw(st.lists(SCALARS, max_size=3)) for d in dotted},
-                            "samples": draw(st.one_of(st.integers(-1, 5), SCALARS))}
+            raw["sweep"] = {
+                "random": {d: draw(st.lists(SCALARS, max_size=3)) for d in dotted},
+                "samples": draw(st.one_of(st.integers(-1, 5), SCALARS)),
+            }
         else:
-            raw["sweep"] = draw(st.dictionaries(st.sampled_from(list(grid.SWEEP_KEYS) + ["gird"]), VALUES,
-                                                max_size=2))
+            raw["sweep"] = draw(st.dictionaries(st.sampled_from(list(grid.SWEEP_KEYS) + ["gird"]), VALUES, max_size=2))
     return raw
 
 
@@ -229,8 +273,10 @@ def assert_one_step_traces(cfg):
     assert jax.tree.map(lambda a: (a.shape, a.dtype), st0) == jax.tree.map(lambda a: (a.shape, a.dtype), st1)
 
 
-TEXTS = st.one_of(st.text(max_size=8), st.sampled_from(["nan", "inf", "-inf", "1e400", "[]", "[1, 2]", "{}",
-                                                         "true", "1_000", "0x10", '"home"', "1e-50"]))
+TEXTS = st.one_of(
+    st.text(max_size=8),
+    st.sampled_from(["nan", "inf", "-inf", "1e400", "[]", "[1, 2]", "{}", "true", "1_000", "0x10", '"home"', "1e-50"]),
+)
 
 
 @settings(SETTINGS, max_examples=200)
@@ -312,6 +358,7 @@ def test_grid_expansion_counts_match():
 
 # -- invariants of the learners, whatever the code's layout ----------------------------
 
+
 def _runs(cfg, n=4, seed=9, **kw):
     from builders import batch, build
 
@@ -342,8 +389,17 @@ def test_shaping_with_gamma_s_1_changes_a_return_by_the_potential_difference():
     Phi(d_T) - Phi(d_0), with Phi(d_T) = 0 at a reached goal."""
     over = {"agent.epsilon": 1.0, "agent.epsilon_decay": 1.0, "env.tolerance": 4.0}
     plain = _runs(_tiny(over))
-    shaped = _runs(_tiny({**over, "reward.shaping": True, "reward.shaping_gamma": 1.0,
-                          "reward.shaping_beta": 0.5, "reward.shaping_n": 1.5}))
+    shaped = _runs(
+        _tiny(
+            {
+                **over,
+                "reward.shaping": True,
+                "reward.shaping_gamma": 1.0,
+                "reward.shaping_beta": 0.5,
+                "reward.shaping_n": 1.5,
+            }
+        )
+    )
     np.testing.assert_array_equal(plain.steps, shaped.steps)
     np.testing.assert_array_equal(plain.final_distance, shaped.final_distance)
     phi = lambda d: -0.5 * np.asarray(d, np.float64) ** 1.5
@@ -360,8 +416,13 @@ def test_centralized_on_one_joint_learns_exactly_like_per_joint():
     action its action; the exploration draw is word 0 in both. The random
     tie-break reads another word in each architecture, so it is the first
     action here."""
-    over = {"robot.name": "planar_chain", "robot.n_links": 1, "agent.tie_break": "first",
-            "env.tolerance": 4.0, "actions.step": 0.3}
+    over = {
+        "robot.name": "planar_chain",
+        "robot.n_links": 1,
+        "agent.tie_break": "first",
+        "env.tolerance": 4.0,
+        "actions.step": 0.3,
+    }
     a = _runs(_tiny({**over, "agent.architecture": "centralized"}))
     b = _runs(_tiny(over))
     for x, y in zip(a, b):

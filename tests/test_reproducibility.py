@@ -23,11 +23,14 @@ from dmarl_jax.train import make_train, make_train_batch
 
 HERE = Path(__file__).resolve().parent
 N_RUNS = 13  # odd, so that chunkings leave remainders (of one, too)
-RAW = {"experiment": {"name": "repro", "episodes": 4, "restarts": 3, "seed": 11},
-       "env": {"max_steps": 25, "tolerance": 3.0},
-       "observation": {"joint_bins": 4, "angle": "absolute"},
-       "actions": {"step": 0.15}, "agent": {"epsilon": 0.2},
-       "reward": {"kind": "continuous", "beta": 1.0, "n": 2.0}}
+RAW = {
+    "experiment": {"name": "repro", "episodes": 4, "restarts": 3, "seed": 11},
+    "env": {"max_steps": 25, "tolerance": 3.0},
+    "observation": {"joint_bins": 4, "angle": "absolute"},
+    "actions": {"step": 0.15},
+    "agent": {"epsilon": 0.2},
+    "reward": {"kind": "continuous", "beta": 1.0, "n": 2.0},
+}
 SWEEP = {"grid": {"agent.alpha": [0.1, 0.5], "reward.n": [1.0, 3.0]}}
 
 
@@ -70,6 +73,7 @@ def reference() -> dict:
 
 
 # -- batch sizes and chunks ---------------------------------------------------------------
+
 
 @pytest.mark.slow
 def test_a_run_is_the_same_alone_and_in_batches_of_1_2_5_13():
@@ -146,8 +150,10 @@ def run_worker(tmp_path, n_devices: int) -> dict:
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONHASHSEED="12345")
     if n_devices > 1:
         env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={n_devices}"
-    code = (f"import sys; sys.path.insert(0, {str(HERE)!r}); import test_reproducibility as t; "
-            f"t.worker({str(out)!r}, {n_devices})")
+    code = (
+        f"import sys; sys.path.insert(0, {str(HERE)!r}); import test_reproducibility as t; "
+        f"t.worker({str(out)!r}, {n_devices})"
+    )
     p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     with np.load(out) as z:
@@ -155,7 +161,7 @@ def run_worker(tmp_path, n_devices: int) -> dict:
 
 
 def group(saved: dict, prefix: str) -> dict:
-    return {k[len(prefix) + 1:]: v for k, v in saved.items() if k.startswith(prefix + ".")}
+    return {k[len(prefix) + 1 :]: v for k, v in saved.items() if k.startswith(prefix + ".")}
 
 
 @pytest.mark.slow

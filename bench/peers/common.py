@@ -41,6 +41,7 @@ _PARITY = np.uint32(0x1BD11BDA)
 
 # -- random words -------------------------------------------------------------------
 
+
 def threefry2x32(k0, k1, x0, x1):
     """Threefry-2x32, 20 rounds, on uint32 arrays broadcast together.
 
@@ -129,6 +130,7 @@ def draw_chunk(k0, k1, first: int, n_draws: int, n_words: int) -> np.ndarray:
 
 
 # -- the config as constants ---------------------------------------------------------
+
 
 def schedule_table(init, decay, floor, n: int) -> np.ndarray:
     """[n] float32 max(init * decay**e, floor) for e = 0 .. n - 1, each in
@@ -283,30 +285,69 @@ class Problem:
         # A bound on any end-effector-to-goal distance (as the config's own
         # numerics check): the reach plus the largest goal norm.
         if env["goal"] == "joints":
-            goal_norm = reach + (max([abs(float(x)) for k in ("goal_q_low", "goal_q_high")
-                                      if env[k] is not None
-                                      for x in np.broadcast_to(env[k], (J,))[3:]] + [0.0])
-                                 if robot == "scara" else 0.0)
+            goal_norm = reach + (
+                max(
+                    [
+                        abs(float(x))
+                        for k in ("goal_q_low", "goal_q_high")
+                        if env[k] is not None
+                        for x in np.broadcast_to(env[k], (J,))[3:]
+                    ]
+                    + [0.0]
+                )
+                if robot == "scara"
+                else 0.0
+            )
         else:
             goal_norm = math.hypot(max(abs(env["goal_r_low"]), abs(env["goal_r_high"])), abs(float(goal_z)))
         return cls(
-            robot=robot, J=J, A=A, S=27 * max(n_bins, 1), K=K, n_bins=n_bins,
-            max_steps=env["max_steps"], lengths=lengths, lower=lower, upper=upper, home=home,
-            wrap=wrap, prismatic=prismatic, inc=inc,
-            tolerance=F32(env["tolerance"]), dead_zone=F32(obs["dead_zone"]),
-            goal_mode=env["goal"], first_quadrant=bool(env["first_quadrant"]), start=env["start"],
-            angle_mode=obs["angle"], reward_kind=rw["kind"], learner=ag["learner"],
-            goal_q_low=per_joint(env["goal_q_low"], lower), goal_q_high=per_joint(env["goal_q_high"], upper),
-            r_low=r_lo, r_span=F32(r_hi - r_lo), phi_low=p_lo, phi_span=F32(p_hi - p_lo), goal_z=goal_z,
-            goal_beta=pick("goal_beta", "beta"), goal_n=pick("goal_n", "n"),
-            step_beta=pick("step_beta", "beta"), step_n=pick("step_n", "n"),
-            step_eps=F32(rw["epsilon"]), elbow_offset=F32(rw["elbow_offset"]),
-            elbow_gain=F32(rw["elbow_gain"]), goal_value=F32(rw["goal_value"]),
-            step_value=F32(rw["step_value"]), fail_value=F32(rw["fail_value"]),
-            elbow=rw["elbow_joint"], gamma=F32(ag["gamma"]), alpha_neg=F32(ag["alpha_neg"]),
+            robot=robot,
+            J=J,
+            A=A,
+            S=27 * max(n_bins, 1),
+            K=K,
+            n_bins=n_bins,
+            max_steps=env["max_steps"],
+            lengths=lengths,
+            lower=lower,
+            upper=upper,
+            home=home,
+            wrap=wrap,
+            prismatic=prismatic,
+            inc=inc,
+            tolerance=F32(env["tolerance"]),
+            dead_zone=F32(obs["dead_zone"]),
+            goal_mode=env["goal"],
+            first_quadrant=bool(env["first_quadrant"]),
+            start=env["start"],
+            angle_mode=obs["angle"],
+            reward_kind=rw["kind"],
+            learner=ag["learner"],
+            goal_q_low=per_joint(env["goal_q_low"], lower),
+            goal_q_high=per_joint(env["goal_q_high"], upper),
+            r_low=r_lo,
+            r_span=F32(r_hi - r_lo),
+            phi_low=p_lo,
+            phi_span=F32(p_hi - p_lo),
+            goal_z=goal_z,
+            goal_beta=pick("goal_beta", "beta"),
+            goal_n=pick("goal_n", "n"),
+            step_beta=pick("step_beta", "beta"),
+            step_n=pick("step_n", "n"),
+            step_eps=F32(rw["epsilon"]),
+            elbow_offset=F32(rw["elbow_offset"]),
+            elbow_gain=F32(rw["elbow_gain"]),
+            goal_value=F32(rw["goal_value"]),
+            step_value=F32(rw["step_value"]),
+            fail_value=F32(rw["fail_value"]),
+            elbow=rw["elbow_joint"],
+            gamma=F32(ag["gamma"]),
+            alpha_neg=F32(ag["alpha_neg"]),
             eps_table=schedule_table(ag["epsilon"], ag["epsilon_decay"], ag["epsilon_min"], K + 1),
             alpha_table=schedule_table(ag["alpha"], ag["alpha_decay"], ag["alpha_min"], K + 1),
-            q_init=F32(ag["q_init"]), n_words=J, n_goal_u=n_goal_u,
+            q_init=F32(ag["q_init"]),
+            n_words=J,
+            n_goal_u=n_goal_u,
             max_distance=reach + goal_norm,
         )
 

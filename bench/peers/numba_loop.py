@@ -98,7 +98,7 @@ def _position(scara, lengths, q, pos):
 @njit
 def _power(d, n, log2_scale, direct):
     if direct:
-        return d ** n
+        return d**n
     if d == 0.0 and n != 0.0:
         return 0.0
     e = log2_scale + (0.0 if n == 0.0 else n * np.log2(max(d, 1.1754943508222875e-38)))
@@ -156,12 +156,65 @@ def _select(Q, s, w, thr, A, a, best):
 
 
 @njit
-def _run(k0, k1, scara, lengths, inc, lower, upper, wrap, prismatic, home, tol, dz, max_steps, start_home,
-         goal_joints, goal_lo, goal_hi, r_low, r_span, phi_low, phi_span, first_quadrant, goal_z, kind,
-         goal_beta, goal_n, step_beta, step_n, step_eps, elbow, elbow_offset, elbow_gain, goal_value,
-         step_value, fail_value, step_direct, goal_direct, learner, gamma, alpha_neg, thr, alpha_t, q_init,
-         n_bins, nb, relative, bin_lo, bin_span, S, K, n_goal_u,
-         steps, success, returns, final_d, start_d, Q):
+def _run(
+    k0,
+    k1,
+    scara,
+    lengths,
+    inc,
+    lower,
+    upper,
+    wrap,
+    prismatic,
+    home,
+    tol,
+    dz,
+    max_steps,
+    start_home,
+    goal_joints,
+    goal_lo,
+    goal_hi,
+    r_low,
+    r_span,
+    phi_low,
+    phi_span,
+    first_quadrant,
+    goal_z,
+    kind,
+    goal_beta,
+    goal_n,
+    step_beta,
+    step_n,
+    step_eps,
+    elbow,
+    elbow_offset,
+    elbow_gain,
+    goal_value,
+    step_value,
+    fail_value,
+    step_direct,
+    goal_direct,
+    learner,
+    gamma,
+    alpha_neg,
+    thr,
+    alpha_t,
+    q_init,
+    n_bins,
+    nb,
+    relative,
+    bin_lo,
+    bin_span,
+    S,
+    K,
+    n_goal_u,
+    steps,
+    success,
+    returns,
+    final_d,
+    start_d,
+    Q,
+):
     J, A = inc.shape
     for j in range(J):
         for si in range(S):
@@ -183,12 +236,12 @@ def _run(k0, k1, scara, lengths, inc, lower, upper, wrap, prismatic, home, tol, 
         if goal_joints:
             qg = np.zeros(J, np.float32)
             for j in range(J):
-                u = np.float32(np.float32(w[j] >> np.uint64(8)) * np.float32(2.0 ** -24))
+                u = np.float32(np.float32(w[j] >> np.uint64(8)) * np.float32(2.0**-24))
                 qg[j] = np.float32(goal_lo[j] + np.float32(u * np.float32(goal_hi[j] - goal_lo[j])))
             _position(scara, lengths, qg, goal)
         else:
-            u0 = np.float32(np.float32(w[0] >> np.uint64(8)) * np.float32(2.0 ** -24))
-            u1 = np.float32(np.float32(w[1] >> np.uint64(8)) * np.float32(2.0 ** -24))
+            u0 = np.float32(np.float32(w[0] >> np.uint64(8)) * np.float32(2.0**-24))
+            u1 = np.float32(np.float32(w[1] >> np.uint64(8)) * np.float32(2.0**-24))
             r = np.float32(r_low + np.float32(u0 * r_span))
             phi = np.float32(phi_low + np.float32(u1 * phi_span))
             gx = np.float32(r * np.cos(phi))
@@ -259,8 +312,18 @@ def _kernel(parallel: bool):
         consts, outs = args[:-6], args[-6:]
         steps, success, returns, final_d, start_d, Q = outs
         for b in prange(key_data.shape[0]):
-            _run(np.uint64(key_data[b, 0]), np.uint64(key_data[b, 1]), *consts, steps[b], success[b], returns[b],
-                 final_d[b], start_d[b], Q[b])
+            _run(
+                np.uint64(key_data[b, 0]),
+                np.uint64(key_data[b, 1]),
+                *consts,
+                steps[b],
+                success[b],
+                returns[b],
+                final_d[b],
+                start_d[b],
+                Q[b],
+            )
+
     return njit(parallel=parallel)(runs)
 
 
@@ -276,26 +339,69 @@ class NumbaPeer:
 
     def __init__(self, cfg: dict):
         p = self.p = Problem.from_config(cfg)
-        if p.learner not in LEARNERS or cfg["agent"]["architecture"] != "per_joint" \
-                or cfg["agent"]["tie_break"] != "random" or cfg["agent"]["bootstrap_terminal"] \
-                or cfg["reward"]["shaping"]:
+        if (
+            p.learner not in LEARNERS
+            or cfg["agent"]["architecture"] != "per_joint"
+            or cfg["agent"]["tie_break"] != "random"
+            or cfg["agent"]["bootstrap_terminal"]
+            or cfg["reward"]["shaping"]
+        ):
             raise NotImplementedError("the Numba peer runs the paper's per-joint SARSA family only")
         prismatic = p.prismatic
         bin_lo = np.where(prismatic, p.lower, F32(-np.pi)).astype(F32)
         bin_span = np.where(prismatic, np.maximum(p.upper - p.lower, F32(1e-12)), F32(2 * np.pi)).astype(F32)
         f = np.float32
         self.consts = (
-            p.robot == "scara", p.lengths.astype(F32), p.inc.astype(F32), p.lower.astype(F32), p.upper.astype(F32),
-            p.wrap.astype(np.bool_), prismatic.astype(np.bool_), p.home.astype(F32), f(p.tolerance), f(p.dead_zone),
-            p.max_steps, p.start == "home", p.goal_mode == "joints", p.goal_q_low.astype(F32),
-            p.goal_q_high.astype(F32), f(p.r_low), f(p.r_span), f(p.phi_low), f(p.phi_span), p.first_quadrant,
-            f(p.goal_z), KINDS[p.reward_kind], float(p.goal_beta), float(p.goal_n), float(p.step_beta),
-            float(p.step_n), float(p.step_eps), p.elbow, float(p.elbow_offset), float(p.elbow_gain),
-            float(p.goal_value), float(p.step_value), float(p.fail_value),
-            p.direct_power_ok(p.step_beta, p.step_n), p.direct_power_ok(1.0, p.goal_n), LEARNERS[p.learner],
-            f(p.gamma), f(p.alpha_neg), explore_threshold(p.eps_table).astype(np.int64), p.alpha_table.astype(F32),
-            f(p.q_init), p.n_bins, max(p.n_bins, 1), p.angle_mode == "relative", bin_lo, bin_span, p.S, p.K,
-            p.n_goal_u)
+            p.robot == "scara",
+            p.lengths.astype(F32),
+            p.inc.astype(F32),
+            p.lower.astype(F32),
+            p.upper.astype(F32),
+            p.wrap.astype(np.bool_),
+            prismatic.astype(np.bool_),
+            p.home.astype(F32),
+            f(p.tolerance),
+            f(p.dead_zone),
+            p.max_steps,
+            p.start == "home",
+            p.goal_mode == "joints",
+            p.goal_q_low.astype(F32),
+            p.goal_q_high.astype(F32),
+            f(p.r_low),
+            f(p.r_span),
+            f(p.phi_low),
+            f(p.phi_span),
+            p.first_quadrant,
+            f(p.goal_z),
+            KINDS[p.reward_kind],
+            float(p.goal_beta),
+            float(p.goal_n),
+            float(p.step_beta),
+            float(p.step_n),
+            float(p.step_eps),
+            p.elbow,
+            float(p.elbow_offset),
+            float(p.elbow_gain),
+            float(p.goal_value),
+            float(p.step_value),
+            float(p.fail_value),
+            p.direct_power_ok(p.step_beta, p.step_n),
+            p.direct_power_ok(1.0, p.goal_n),
+            LEARNERS[p.learner],
+            f(p.gamma),
+            f(p.alpha_neg),
+            explore_threshold(p.eps_table).astype(np.int64),
+            p.alpha_table.astype(F32),
+            f(p.q_init),
+            p.n_bins,
+            max(p.n_bins, 1),
+            p.angle_mode == "relative",
+            bin_lo,
+            bin_span,
+            p.S,
+            p.K,
+            p.n_goal_u,
+        )
 
     def run(self, key_data, parallel: bool = False, return_q: bool = False) -> PeerResult:
         """Runs every row of ``key_data`` [B, 2]: one after another, or
@@ -303,13 +409,25 @@ class NumbaPeer:
         p = self.p
         kd = np.ascontiguousarray(np.asarray(key_data, np.uint32).reshape(-1, 2)).astype(np.uint64)
         B = kd.shape[0]
-        outs = (np.zeros((B, p.K), np.int32), np.zeros((B, p.K), np.bool_), np.zeros((B, p.K), F32),
-                np.zeros((B, p.K), F32), np.zeros((B, p.K), F32), np.zeros((B, p.J, p.S, p.A), F32))
+        outs = (
+            np.zeros((B, p.K), np.int32),
+            np.zeros((B, p.K), np.bool_),
+            np.zeros((B, p.K), F32),
+            np.zeros((B, p.K), F32),
+            np.zeros((B, p.K), F32),
+            np.zeros((B, p.J, p.S, p.A), F32),
+        )
         _KERNELS[parallel](kd, *self.consts, *outs)
         steps = outs[0]
-        return PeerResult(steps=steps, success=outs[1], returns=outs[2], final_distance=outs[3],
-                          start_distance=outs[4], total_steps=steps.sum(axis=1, dtype=np.int32),
-                          q_tables=outs[5] if return_q else np.zeros((B, 0), F32))
+        return PeerResult(
+            steps=steps,
+            success=outs[1],
+            returns=outs[2],
+            final_distance=outs[3],
+            start_distance=outs[4],
+            total_steps=steps.sum(axis=1, dtype=np.int32),
+            q_tables=outs[5] if return_q else np.zeros((B, 0), F32),
+        )
 
 
 def train_runs(cfg: dict, key_data, parallel: bool = False, return_q: bool = False) -> PeerResult:

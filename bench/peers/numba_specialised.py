@@ -48,13 +48,14 @@ from bench.peers.common import F32, GOAL_DRAW, PI, TWO_PI, PeerResult, Problem, 
 
 _U32 = np.uint32
 _PARITY = np.uint32(0x1BD11BDA)
-_U24 = F32(2.0 ** -24)
+_U24 = F32(2.0**-24)
 _DEG = F32(180.0 / np.pi)  # as jnp.degrees
 
 PROTOCOLS = ("planar", "scara")
 
 
 # -- Threefry-2x32, 20 rounds, written out ---------------------------------------------
+
 
 @njit(inline="always")
 def _mix(x0, x1, r):
@@ -140,6 +141,7 @@ def threefry_words(k0, k1, index, n_words):
 
 # -- shared pieces of a step -------------------------------------------------------------
 
+
 @njit(inline="always")
 def wrap(x):
     """``mod(x + pi, 2 pi) - pi`` in float32, bit for bit, for |x| below
@@ -202,6 +204,7 @@ def _make_select(A: int):
 
 # -- the protocols -------------------------------------------------------------------
 
+
 def _check(cfg: dict, p: Problem):
     """The structure the kernel of p's robot fixes: raises
     NotImplementedError where the config asks for another."""
@@ -211,8 +214,12 @@ def _check(cfg: dict, p: Problem):
     wrong = []
     if robot == "planar" and (p.J != 3 or not p.wrap.all()):
         wrong.append("a planar arm other than three continuous joints")
-    if p.learner != "sarsa" or ag["architecture"] != "per_joint" or ag["tie_break"] != "random" \
-            or ag["bootstrap_terminal"]:
+    if (
+        p.learner != "sarsa"
+        or ag["architecture"] != "per_joint"
+        or ag["tie_break"] != "random"
+        or ag["bootstrap_terminal"]
+    ):
         wrong.append("a learner other than per-joint SARSA with random ties")
     if p.reward_kind != reward_kind or cfg["reward"]["shaping"]:
         wrong.append(f"a reward other than {reward_kind} without shaping")
@@ -233,8 +240,7 @@ def _check(cfg: dict, p: Problem):
     if robot == "planar" and float(np.max(np.abs(p.inc))) >= float(PI):
         wrong.append("increments of pi or more (the wrap's range)")
     if wrong:
-        raise NotImplementedError(f"the {robot} kernel runs the paper's {robot} protocol, not: "
-                                  + "; ".join(wrong))
+        raise NotImplementedError(f"the {robot} kernel runs the paper's {robot} protocol, not: " + "; ".join(wrong))
 
 
 def _planar_kernels(p: Problem):
@@ -478,11 +484,33 @@ _KERNELS: dict = {}
 def _fingerprint(p: Problem) -> tuple:
     """What a kernel bakes in: configs that agree here share one."""
     arrays = (p.lengths, p.inc, p.lower, p.upper, p.home, p.eps_table, p.alpha_table)
-    scalars = (p.robot, p.J, p.A, p.S, p.K, p.max_steps, p.tolerance, p.r_low, p.r_span, p.phi_low,
-               p.phi_span, p.goal_z, p.goal_beta, p.goal_n, p.step_beta, p.step_n, p.step_eps,
-               p.elbow_offset, p.elbow_gain, p.elbow, p.gamma, p.q_init)
+    scalars = (
+        p.robot,
+        p.J,
+        p.A,
+        p.S,
+        p.K,
+        p.max_steps,
+        p.tolerance,
+        p.r_low,
+        p.r_span,
+        p.phi_low,
+        p.phi_span,
+        p.goal_z,
+        p.goal_beta,
+        p.goal_n,
+        p.step_beta,
+        p.step_n,
+        p.step_eps,
+        p.elbow_offset,
+        p.elbow_gain,
+        p.elbow,
+        p.gamma,
+        p.q_init,
+    )
     return tuple(float(v) if isinstance(v, (np.floating, float)) else v for v in scalars) + tuple(
-        np.asarray(a).tobytes() for a in arrays)
+        np.asarray(a).tobytes() for a in arrays
+    )
 
 
 class SpecialisedPeer:
@@ -511,17 +539,28 @@ class SpecialisedPeer:
         p = self.p
         kd = np.ascontiguousarray(np.asarray(key_data, np.uint32).reshape(-1, 2))
         B = kd.shape[0]
-        outs = (np.zeros((B, p.K), np.int32), np.zeros((B, p.K), np.bool_), np.zeros((B, p.K), F32),
-                np.zeros((B, p.K), F32), np.zeros((B, p.K), F32), np.zeros((B, p.J, p.S, p.A), F32))
+        outs = (
+            np.zeros((B, p.K), np.int32),
+            np.zeros((B, p.K), np.bool_),
+            np.zeros((B, p.K), F32),
+            np.zeros((B, p.K), F32),
+            np.zeros((B, p.K), F32),
+            np.zeros((B, p.J, p.S, p.A), F32),
+        )
         self._kernels[bool(parallel)](kd, *outs)
         steps = outs[0]
-        return PeerResult(steps=steps, success=outs[1], returns=outs[2], final_distance=outs[3],
-                          start_distance=outs[4], total_steps=steps.sum(axis=1, dtype=np.int32),
-                          q_tables=outs[5] if return_q else np.zeros((B, 0), F32))
+        return PeerResult(
+            steps=steps,
+            success=outs[1],
+            returns=outs[2],
+            final_distance=outs[3],
+            start_distance=outs[4],
+            total_steps=steps.sum(axis=1, dtype=np.int32),
+            q_tables=outs[5] if return_q else np.zeros((B, 0), F32),
+        )
 
 
 def train_runs(cfg: dict, key_data, parallel: bool = False, return_q: bool = False) -> PeerResult:
     """B runs of ``cfg`` (one per row of ``key_data`` [B, 2] uint32) with
     its protocol's kernel; see :meth:`SpecialisedPeer.run`."""
     return SpecialisedPeer(cfg).run(key_data, parallel=parallel, return_q=return_q)
-

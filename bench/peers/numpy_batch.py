@@ -273,8 +273,9 @@ class BatchPeer:
         tol, max_steps, gamma = p.tolerance, p.max_steps, p.gamma
         planar, home_start = p.robot == "planar", p.start == "home"
         learner, kind = p.learner, p.reward_kind
-        popcount, kth, bit_weights, mask_int = ((self.popcount, self.kth, self.bit_weights, self.mask_int)
-                                                if self.table_ties else (None,) * 4)
+        popcount, kth, bit_weights, mask_int = (
+            (self.popcount, self.kth, self.bit_weights, self.mask_int) if self.table_ties else (None,) * 4
+        )
         NT = 1 << A
         tiny = F32(np.finfo(F32).tiny)
 
@@ -333,7 +334,7 @@ class BatchPeer:
                         if e:
                             sq = sq * sq
                     return acc
-                return d ** n
+                return d**n
             nlog = np.zeros_like(d) if n == 0 else n * np.log2(np.maximum(d, tiny))
             mag = np.exp2(np.minimum(log2_scale + nlog, F32(LOG2_MAX_MAGNITUDE)))
             if n != 0:
@@ -397,8 +398,7 @@ class BatchPeer:
             if self.all_wrap:
                 qn = self._wrap_joints(qn)
             elif self.any_wrap:
-                qn = np.where(self.wrap_col, self._wrap_joints(qn),
-                              np.minimum(np.maximum(qn, self.lower), self.upper))
+                qn = np.where(self.wrap_col, self._wrap_joints(qn), np.minimum(np.maximum(qn, self.lower), self.upper))
             else:
                 np.maximum(qn, self.lower, out=qn)
                 np.minimum(qn, self.upper, out=qn)
@@ -479,8 +479,7 @@ class BatchPeer:
                 keep = np.ones(n_act, bool)
                 keep[e[done]] = False
                 fresh = (np.cumsum(keep) - 1)[fresh]
-                ids, k0, k1, t, ep, ret, thr, alpha = (
-                    a[keep] for a in (ids, k0, k1, t, ep, ret, thr, alpha))
+                ids, k0, k1, t, ep, ret, thr, alpha = (a[keep] for a in (ids, k0, k1, t, ep, ret, thr, alpha))
                 if not planar:
                     gz = gz[keep]
                 q, act, cell, rowoff, gxy = (a[:, keep] for a in (q, act, cell, rowoff, gxy))
@@ -488,15 +487,21 @@ class BatchPeer:
                 n_act = int(ids.size)
 
         q_tables = Qf[:spare].reshape(B, J, S, A) if return_q else np.zeros((B, 0), F32)
-        return PeerResult(steps=out_steps, success=out_success, returns=out_returns,
-                          final_distance=out_final, start_distance=out_start,
-                          total_steps=out_steps.sum(axis=1, dtype=np.int32), q_tables=q_tables)
+        return PeerResult(
+            steps=out_steps,
+            success=out_success,
+            returns=out_returns,
+            final_distance=out_final,
+            start_distance=out_start,
+            total_steps=out_steps.sum(axis=1, dtype=np.int32),
+            q_tables=q_tables,
+        )
 
     def goals(self, bits):
         """Goals (xy [2, m], z [m] or None on a planar arm) from the high 24
         bits ``bits`` [G, m] of their draws' words."""
         p = self.p
-        u = bits.astype(F32) * F32(2.0 ** -24)
+        u = bits.astype(F32) * F32(2.0**-24)
         if p.goal_mode == "joints":
             qg = p.goal_q_low[:, None] + u * (p.goal_q_high - p.goal_q_low)[:, None]
             xy, z, _ = self._fk(qg)

@@ -94,13 +94,12 @@ class LoopPeer:
         # SCARA: two arm links in the plane, the prismatic d4 along -z.
         l1, l2 = self.lengths
         c12 = q[0] + q[1]
-        return (l1 * math.cos(q[0]) + l2 * math.cos(c12),
-                l1 * math.sin(q[0]) + l2 * math.sin(c12), -q[3])
+        return (l1 * math.cos(q[0]) + l2 * math.cos(c12), l1 * math.sin(q[0]) + l2 * math.sin(c12), -q[3])
 
     def goal(self, words):
         """[3] goal of an episode from its draw's words."""
         p = self.p
-        u = [(w >> 8) * 2.0 ** -24 for w in words]
+        u = [(w >> 8) * 2.0**-24 for w in words]
         if p.goal_mode == "joints":
             lo, hi = p.goal_q_low.tolist(), p.goal_q_high.tolist()
             return self.position([lo[j] + u[j] * (hi[j] - lo[j]) for j in range(p.J)])
@@ -116,7 +115,7 @@ class LoopPeer:
         safe_power (log space, saturating) where a direct power could not be
         trusted."""
         if direct:
-            return d ** n
+            return d**n
         if d == 0 and n != 0:
             return 0.0
         e = log2_scale + (0.0 if n == 0 else n * math.log2(max(d, _TINY)))
@@ -157,8 +156,9 @@ class LoopPeer:
         binned, relative = p.n_bins > 1, p.angle_mode == "relative"
         prismatic = p.prismatic.tolist()
         bin_lo = [lower[j] if prismatic[j] else -_PI for j in range(J)]
-        bin_span = [float(max(F32(F32(upper[j]) - F32(lower[j])), F32(1e-12))) if prismatic[j]
-                    else _TWO_PI for j in range(J)]
+        bin_span = [
+            float(max(F32(F32(upper[j]) - F32(lower[j])), F32(1e-12))) if prismatic[j] else _TWO_PI for j in range(J)
+        ]
         n_bins_f = float(p.n_bins)
         f32 = array("f", [0.0])  # one float32 slot: storing rounds to float32
 
@@ -192,7 +192,7 @@ class LoopPeer:
             acts, cells, bests = [], [], []
             for rb, sj, w in zip(row_base, s, words):
                 base = rb + sj * A
-                row = Q[base:base + A]
+                row = Q[base : base + A]
                 best = max(row)
                 if w < thr:
                     a = ((w & 0xFFFF) * A) >> 16
@@ -279,8 +279,14 @@ class LoopPeer:
             success.append(reached)
             returns.append(ret)
             final_d.append(d)
-        return {"steps": steps, "success": success, "returns": returns, "final_distance": final_d,
-                "start_distance": start_d, "q_table": Q}
+        return {
+            "steps": steps,
+            "success": success,
+            "returns": returns,
+            "final_distance": final_d,
+            "start_distance": start_d,
+            "q_table": Q,
+        }
 
     def run(self, key_data, return_q: bool = False) -> PeerResult:
         """Runs every row of ``key_data`` [B, 2], one after another."""
@@ -288,12 +294,20 @@ class LoopPeer:
         outs = [self.run_one(k) for k in np.asarray(key_data, np.uint32).reshape(-1, 2)]
         stack = lambda name, dt: np.asarray([o[name] for o in outs], dt).reshape(len(outs), p.K)
         steps = stack("steps", np.int32)
-        q = (np.stack([np.frombuffer(o["q_table"], F32) for o in outs]).reshape(len(outs), p.J, p.S, p.A)
-             if return_q else np.zeros((len(outs), 0), F32))
-        return PeerResult(steps=steps, success=stack("success", bool), returns=stack("returns", F32),
-                          final_distance=stack("final_distance", F32),
-                          start_distance=stack("start_distance", F32),
-                          total_steps=steps.sum(axis=1, dtype=np.int32), q_tables=q)
+        q = (
+            np.stack([np.frombuffer(o["q_table"], F32) for o in outs]).reshape(len(outs), p.J, p.S, p.A)
+            if return_q
+            else np.zeros((len(outs), 0), F32)
+        )
+        return PeerResult(
+            steps=steps,
+            success=stack("success", bool),
+            returns=stack("returns", F32),
+            final_distance=stack("final_distance", F32),
+            start_distance=stack("start_distance", F32),
+            total_steps=steps.sum(axis=1, dtype=np.int32),
+            q_tables=q,
+        )
 
 
 def train_runs(cfg: dict, key_data, return_q: bool = False) -> PeerResult:

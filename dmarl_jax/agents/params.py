@@ -30,7 +30,9 @@ COMMON = (
 PARAMS = merged([("the agents layer", COMMON)] + [(v.name, v.params) for v in learners.values()])
 
 AgentParams = traced_tuple(
-    "AgentParams", __name__, {k: p.default for k, p in PARAMS.items()},
+    "AgentParams",
+    __name__,
+    {k: p.default for k, p in PARAMS.items()},
     """Traced learning parameters, float32 scalars (any can be swept).
 
 One field per key of :data:`PARAMS`, named after it. alpha, alpha_decay,
@@ -38,4 +40,5 @@ alpha_min: the learning rate of episode e is max(alpha alpha_decay^e,
 alpha_min); likewise epsilon. Then every learner's own (alpha_neg of the
 hysteretic learners, lenient_k, lenient_decay and lenient_t0 of the lenient
 one, ...). A learner reads only the fields it needs.
-""")
+""",
+)

@@ -58,4 +58,3 @@ def td_error(learner: Learner, q_tm1_a, r_t, discount_t, q_t, a_t, epsilon, tie_
     """
     chex.assert_rank([q_tm1_a, r_t, discount_t, q_t, a_t], [0, 0, 0, 1, 0])
     return r_t + discount_t * learner.target(q_t, a_t, epsilon, tie_break) - q_tm1_a
-

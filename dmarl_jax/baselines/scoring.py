@@ -25,8 +25,9 @@ def tabular_runs(success, steps) -> list[Run]:
     return [(success[r], steps[r], np.cumsum(steps[r])) for r in range(success.shape[0])]
 
 
-def score(runs: Sequence[Run], definition: str = metrics.DEFAULT_DEFINITION, last: int = 10,
-          n_boot: int = 2000, seed: int = 0) -> dict:
+def score(
+    runs: Sequence[Run], definition: str = metrics.DEFAULT_DEFINITION, last: int = 10, n_boot: int = 2000, seed: int = 0
+) -> dict:
     """Statistics over runs.
 
     Returns:

@@ -48,8 +48,9 @@ def make_robot(cfg: dict) -> robots.Robot:
         return robots.puma560()
     if r["name"] == "dh":
         J = n_joints(cfg)
-        return robots.dh(**{k: _listed(r[k], J) for k in DH_ROWS + DH_OPTIONAL},
-                         joint_types=r["joint_types"], continuous=continuous)
+        return robots.dh(
+            **{k: _listed(r[k], J) for k in DH_ROWS + DH_OPTIONAL}, joint_types=r["joint_types"], continuous=continuous
+        )
     if r["name"] == "planar_3link":
         lengths = r["lengths"] or robots.PLANAR_3LINK_LENGTHS
         return robots.planar_chain(3, lengths, continuous=continuous)
@@ -88,15 +89,22 @@ def train_spec(cfg: dict, trace_episodes=(), return_q=False) -> TrainSpec:
         learners index their tables with it).
     """
     if cfg["observation"]["kind"] != "indices":
-        raise ConfigError(f"observation.kind is {cfg['observation']['kind']!r}; the tabular learners need "
-                          f"'indices' (a continuous observation is for dmarl_jax.make and the PPO baseline)")
+        raise ConfigError(
+            f"observation.kind is {cfg['observation']['kind']!r}; the tabular learners need "
+            f"'indices' (a continuous observation is for dmarl_jax.make and the PPO baseline)"
+        )
     ag = cfg["agent"]
-    return TrainSpec(env=env_spec(cfg), episodes=cfg["experiment"]["episodes"],
-                     learner=learners.get(ag["learner"]),
-                     architecture=architectures.get(ag["architecture"]),
-                     tie_break=ag["tie_break"], bootstrap_terminal=ag["bootstrap_terminal"],
-                     shaping=cfg["reward"]["shaping"], trace_episodes=tuple(trace_episodes),
-                     return_q=return_q)
+    return TrainSpec(
+        env=env_spec(cfg),
+        episodes=cfg["experiment"]["episodes"],
+        learner=learners.get(ag["learner"]),
+        architecture=architectures.get(ag["architecture"]),
+        tie_break=ag["tie_break"],
+        bootstrap_terminal=ag["bootstrap_terminal"],
+        shaping=cfg["reward"]["shaping"],
+        trace_episodes=tuple(trace_episodes),
+        return_q=return_q,
+    )
 
 
 def static_key(cfg: dict) -> tuple:
@@ -155,18 +163,25 @@ def params(cfg: dict, host: bool = False) -> Params:
     # Every kind's fields (each from its own traced()), then the shaping's.
     kinds = {field: f32(v) for kind in rewards.KINDS for field, v in kind.traced(rw).items()}
     reward = RewardParams(
-        **kinds, shaping_beta=f32(rw["shaping_beta"]), shaping_n=f32(rw["shaping_n"]),
+        **kinds,
+        shaping_beta=f32(rw["shaping_beta"]),
+        shaping_n=f32(rw["shaping_n"]),
         shaping_gamma=f32(ag["gamma"] if rw["shaping_gamma"] is None else rw["shaping_gamma"]),
     )
     env_params = EnvParams(
         robot=robot,
         increments=f32(np.atleast_1d(cfg["actions"]["increments"])),
         step_size=_per_joint(cfg["actions"]["step"], J),
-        tolerance=f32(e["tolerance"]), dead_zone=f32(cfg["observation"]["dead_zone"]),
-        goal_q_low=lo, goal_q_high=hi,
-        goal_r_low=f32(e["goal_r_low"]), goal_r_high=f32(e["goal_r_high"]),
-        goal_phi_low=f32(e["goal_phi_low"]), goal_phi_high=f32(e["goal_phi_high"]),
-        goal_z=f32(goal_z), reward=reward,
+        tolerance=f32(e["tolerance"]),
+        dead_zone=f32(cfg["observation"]["dead_zone"]),
+        goal_q_low=lo,
+        goal_q_high=hi,
+        goal_r_low=f32(e["goal_r_low"]),
+        goal_r_high=f32(e["goal_r_high"]),
+        goal_phi_low=f32(e["goal_phi_low"]),
+        goal_phi_high=f32(e["goal_phi_high"]),
+        goal_z=f32(goal_z),
+        reward=reward,
     )
     # One field per traced [agent] key (the learners' own included), of its name.
     agent = AgentParams(**{field: f32(ag[field]) for field in AgentParams._fields})

@@ -44,8 +44,11 @@ PROGRESS_EVERY_S = 10.0
 #: structure (:func:`check_structure`, :func:`check_sizes`) reads. Every
 #: other swept key splits the settings into groups, each checked once.
 COLUMN_KEYS = frozenset(
-    f"{section}.{key}" for section, fields in SCHEMA.items() for key, f in fields.items()
-    if not f.static and section != "robot" and f.kind in ("float", "floats", "float_or_home"))
+    f"{section}.{key}"
+    for section, fields in SCHEMA.items()
+    for key, f in fields.items()
+    if not f.static and section != "robot" and f.kind in ("float", "floats", "float_or_home")
+)
 # Relative slack of the column check on bounds computed with logarithms
 # and powers (numpy's vector and scalar results may differ in the last
 # bits); a setting within it of a limit is checked again on its own.
@@ -106,9 +109,11 @@ def check_settings(cfg: dict, source: str = "config", progress: Progress | None 
     """
     for dotted in grids.swept_keys(cfg.get("sweep")):
         if dotted.split(".")[0] == _UNSWEEPABLE:
-            raise ConfigError(f"{source}: sweep over {dotted}: [experiment] keys (name, seed, restarts, "
-                              f"episodes) are shared by every setting and cannot be swept; "
-                              f"use one config per value")
+            raise ConfigError(
+                f"{source}: sweep over {dotted}: [experiment] keys (name, seed, restarts, "
+                f"episodes) are shared by every setting and cannot be swept; "
+                f"use one config per value"
+            )
     base = {s: v for s, v in cfg.items() if s != "sweep"}
     overrides = grids.expand(cfg)
     report = Reporter(progress, f"{source}: checking {len(overrides):,} sweep settings")
@@ -136,10 +141,12 @@ def check_settings(cfg: dict, source: str = "config", progress: Progress | None 
         check_consistency(_merged(base, overrides[i]), f"{source}: sweep setting {i} ({text})")
     report(f"all {len(overrides):,} done", last=True)
     if len(over):
-        raise ConfigError(f"{source}: the sweep asks for more than {MAX_TOTAL_STEPS:.0e} environment "
-                          f"steps (settings x experiment.restarts x experiment.episodes x "
-                          f"env.max_steps; {grids.count(cfg):,} settings); allowed: at most "
-                          f"{MAX_TOTAL_STEPS:.0e}")
+        raise ConfigError(
+            f"{source}: the sweep asks for more than {MAX_TOTAL_STEPS:.0e} environment "
+            f"steps (settings x experiment.restarts x experiment.episodes x "
+            f"env.max_steps; {grids.count(cfg):,} settings); allowed: at most "
+            f"{MAX_TOTAL_STEPS:.0e}"
+        )
 
 
 class Reporter:
@@ -156,8 +163,7 @@ class Reporter:
         if self.progress is None:
             return
         now = time.monotonic()
-        due = (now - self.start >= PROGRESS_AFTER_S
-               and (self.last is None or now - self.last >= PROGRESS_EVERY_S))
+        due = now - self.start >= PROGRESS_AFTER_S and (self.last is None or now - self.last >= PROGRESS_EVERY_S)
         if due or (last and self.last is not None):
             self.last = now
             self.progress(f"{self.prefix}: {text} ({now - self.start:.0f} s)")
@@ -253,8 +259,9 @@ def check_consistency(cfg: dict, source: str):
     if e["goal_r_low"] > e["goal_r_high"]:
         raise ConfigError(f"{source}: env.goal_r_low ({e['goal_r_low']}) exceeds env.goal_r_high ({e['goal_r_high']})")
     if e["goal_phi_low"] > e["goal_phi_high"]:
-        raise ConfigError(f"{source}: env.goal_phi_low ({e['goal_phi_low']}) exceeds env.goal_phi_high "
-                          f"({e['goal_phi_high']})")
+        raise ConfigError(
+            f"{source}: env.goal_phi_low ({e['goal_phi_low']}) exceeds env.goal_phi_high ({e['goal_phi_high']})"
+        )
     check_sizes(cfg, source)
     check_numerics(cfg, source)
     check_goal_reach(cfg, source)
@@ -266,8 +273,10 @@ def check_structure(cfg: dict, source: str):
     r, e = cfg["robot"], cfg["env"]
     name = cfg["experiment"]["name"]
     if not _NAME.fullmatch(name):
-        raise ConfigError(f"{source}: experiment.name {name!r} becomes a file name; allowed: 1 to 100 "
-                          f"letters, digits, '.', '_' or '-', starting with a letter or digit")
+        raise ConfigError(
+            f"{source}: experiment.name {name!r} becomes a file name; allowed: 1 to 100 "
+            f"letters, digits, '.', '_' or '-', starting with a letter or digit"
+        )
     J = build.n_joints(cfg)
     check_dh(r, J, source)
     for key in ("goal_q_low", "goal_q_high"):
@@ -277,12 +286,15 @@ def check_structure(cfg: dict, source: str):
     if e["goal_q_low"] is not None and e["goal_q_high"] is not None:
         lo, hi = np.broadcast_to(e["goal_q_low"], (J,)), np.broadcast_to(e["goal_q_high"], (J,))
         if np.any(lo > hi):
-            raise ConfigError(f"{source}: env.goal_q_low ({e['goal_q_low']}) exceeds env.goal_q_high "
-                              f"({e['goal_q_high']})")
+            raise ConfigError(
+                f"{source}: env.goal_q_low ({e['goal_q_low']}) exceeds env.goal_q_high ({e['goal_q_high']})"
+            )
     bins = cfg["observation"]["joint_bins"]
     if isinstance(bins, list) and len(bins) != J:
-        raise ConfigError(f"{source}: observation.joint_bins has {len(bins)} entries; the robot has {J} joints "
-                          f"(one count for every agent, or one per joint)")
+        raise ConfigError(
+            f"{source}: observation.joint_bins has {len(bins)} entries; the robot has {J} joints "
+            f"(one count for every agent, or one per joint)"
+        )
     step = cfg["actions"]["step"]
     if isinstance(step, list) and len(step) != J:
         raise ConfigError(f"{source}: actions.step has {len(step)} entries; the robot has {J} joints")
@@ -296,8 +308,9 @@ def check_structure(cfg: dict, source: str):
         if any(x <= 0 for x in r["lengths"]):
             raise ConfigError(f"{source}: robot.lengths must be positive, got {r['lengths']}")
     if rewards.get(cfg["reward"]["kind"]).elbow and cfg["reward"]["elbow_joint"] >= J:
-        raise ConfigError(f"{source}: reward.elbow_joint is {cfg['reward']['elbow_joint']}; "
-                          f"allowed: 0 to {J - 1} for this robot")
+        raise ConfigError(
+            f"{source}: reward.elbow_joint is {cfg['reward']['elbow_joint']}; allowed: 0 to {J - 1} for this robot"
+        )
 
 
 def check_dh(r: dict, J: int, source: str):
@@ -307,34 +320,43 @@ def check_dh(r: dict, J: int, source: str):
     if r["name"] != "dh":
         given = [k for k in keys if r[k] is not None]
         if given:
-            raise ConfigError(f"{source}: robot.{given[0]} applies to robot.name = \"dh\" only, robot.name is "
-                              f"{r['name']!r}")
+            raise ConfigError(
+                f'{source}: robot.{given[0]} applies to robot.name = "dh" only, robot.name is {r["name"]!r}'
+            )
         return
     types = r["joint_types"]
     if not types or any(c not in robots.JOINT_TYPES for c in types):
-        raise ConfigError(f"{source}: robot.joint_types must be a string of at least one R (revolute) or P "
-                          f"(prismatic) per joint, got {short(types)}")
+        raise ConfigError(
+            f"{source}: robot.joint_types must be a string of at least one R (revolute) or P "
+            f"(prismatic) per joint, got {short(types)}"
+        )
     for k in build.DH_ROWS:
         if r[k] is None:
-            raise ConfigError(f"{source}: robot.{k} is missing; a dh robot needs robot.a, robot.alpha, robot.d and "
-                              f"robot.theta, one number per joint ({J}: {types})")
+            raise ConfigError(
+                f"{source}: robot.{k} is missing; a dh robot needs robot.a, robot.alpha, robot.d and "
+                f"robot.theta, one number per joint ({J}: {types})"
+            )
     for k in build.DH_ROWS + build.DH_OPTIONAL:
         if isinstance(r[k], list) and len(r[k]) != J:
-            raise ConfigError(f"{source}: robot.{k} has {len(r[k])} entries; robot.joint_types {types!r} has {J} "
-                              f"joints")
+            raise ConfigError(
+                f"{source}: robot.{k} has {len(r[k])} entries; robot.joint_types {types!r} has {J} joints"
+            )
     # The limits as robots.dh fills them in.
     default_lo, default_hi = robots.default_limits(types)
     lo = np.broadcast_to(np.asarray(default_lo if r["lower"] is None else r["lower"], float), (J,))
     hi = np.broadcast_to(np.asarray(default_hi if r["upper"] is None else r["upper"], float), (J,))
     if np.any(lo > hi):
-        raise ConfigError(f"{source}: robot.lower {lo.tolist()} exceeds robot.upper {hi.tolist()} at joint "
-                          f"{int(np.argmax(lo > hi))}")
+        raise ConfigError(
+            f"{source}: robot.lower {lo.tolist()} exceeds robot.upper {hi.tolist()} at joint {int(np.argmax(lo > hi))}"
+        )
     if r["home"] is not None:
         home = np.broadcast_to(np.asarray(r["home"], np.float64), (J,))
         bad = (home < lo - 1e-12) | (home > hi + 1e-12)
         if np.any(bad):
-            raise ConfigError(f"{source}: robot.home {home.tolist()} lies outside the limits at joint "
-                              f"{int(np.argmax(bad))} ([{lo[np.argmax(bad)]:g}, {hi[np.argmax(bad)]:g}])")
+            raise ConfigError(
+                f"{source}: robot.home {home.tolist()} lies outside the limits at joint "
+                f"{int(np.argmax(bad))} ([{lo[np.argmax(bad)]:g}, {hi[np.argmax(bad)]:g}])"
+            )
 
 
 def check_sizes(cfg: dict, source: str):
@@ -342,12 +364,16 @@ def check_sizes(cfg: dict, source: str):
     ex = cfg["experiment"]
     per_run = ex["episodes"] * cfg["env"]["max_steps"]
     if per_run > MAX_RUN_STEPS:
-        raise ConfigError(f"{source}: experiment.episodes x env.max_steps = {per_run:,} steps per run "
-                          f"overflows the int32 step counter; allowed: at most {MAX_RUN_STEPS:,}")
+        raise ConfigError(
+            f"{source}: experiment.episodes x env.max_steps = {per_run:,} steps per run "
+            f"overflows the int32 step counter; allowed: at most {MAX_RUN_STEPS:,}"
+        )
     total = _steps_requested(cfg)
     if total > MAX_TOTAL_STEPS:
-        raise ConfigError(f"{source}: experiment.restarts x experiment.episodes x env.max_steps = "
-                          f"{total:.3g} environment steps; allowed: at most {MAX_TOTAL_STEPS:.0e}")
+        raise ConfigError(
+            f"{source}: experiment.restarts x experiment.episodes x env.max_steps = "
+            f"{total:.3g} environment steps; allowed: at most {MAX_TOTAL_STEPS:.0e}"
+        )
     N, S, A = table_shape(cfg)
     copies = table_copies(cfg)
     entries = N * S * A
@@ -364,7 +390,8 @@ def check_sizes(cfg: dict, source: str):
             f"{source}: agent.architecture = {arch!r} needs {N:,} float32 table(s) of {S:,} states x "
             f"{A:,} actions = {entries:.4g} entries, {nbytes:.4g} bytes ({nbytes / 2**30:.3g} GiB){extra}; "
             f"allowed: at most {MAX_Q_TABLE_BYTES / 2**30:.3g} GiB per run (fewer joints, "
-            f"observation.joint_bins or actions.increments{other})")
+            f"observation.joint_bins or actions.increments{other})"
+        )
 
 
 def table_shape(cfg: dict) -> tuple:
@@ -395,6 +422,7 @@ def table_bytes(cfg: dict) -> int:
 # The bounds below take one config, or one whose traced scalars
 # (:data:`COLUMN_KEYS`) are float64 arrays, one entry per setting of a
 # sweep: numpy arithmetic either way, so both give the same numbers.
+
 
 def _robot_key(cfg: dict) -> tuple:
     return tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in cfg["robot"].items())
@@ -537,9 +565,14 @@ def _numeric_terms(cfg: dict) -> dict:
     scale = None if saturation is None else saturation(rw)[1]
     R = _max_abs_reward(cfg, d)
     M = _q_value_bound(cfg, R)
-    return {"distance": (d, MAX_DISTANCE, 0.0), "increment": (inc * step, limit, 0.0),
-            "scale": (scale, 2.0**rewards.LOG2_MAX_MAGNITUDE, 0.0), "reward": (R, limit, _SLACK),
-            "return": (R * cfg["env"]["max_steps"], limit, _SLACK), "q": (R + 2 * M, limit, _SLACK)}
+    return {
+        "distance": (d, MAX_DISTANCE, 0.0),
+        "increment": (inc * step, limit, 0.0),
+        "scale": (scale, 2.0**rewards.LOG2_MAX_MAGNITUDE, 0.0),
+        "reward": (R, limit, _SLACK),
+        "return": (R * cfg["env"]["max_steps"], limit, _SLACK),
+        "q": (R + 2 * M, limit, _SLACK),
+    }
 
 
 def check_numerics(cfg: dict, source: str = "config"):
@@ -560,35 +593,46 @@ def check_numerics(cfg: dict, source: str = "config"):
         return terms[name][0] is not None and terms[name][0] > terms[name][1]
 
     if fails("distance"):
-        raise ConfigError(f"{source}: distances up to {terms['distance'][0]:.3g} (robot reach plus "
-                          f"env.goal_r_high / env.goal_z) overflow float32 when squared; allowed: at most "
-                          f"{MAX_DISTANCE:.0e}")
+        raise ConfigError(
+            f"{source}: distances up to {terms['distance'][0]:.3g} (robot reach plus "
+            f"env.goal_r_high / env.goal_z) overflow float32 when squared; allowed: at most "
+            f"{MAX_DISTANCE:.0e}"
+        )
     if fails("increment"):
-        raise ConfigError(f"{source}: actions.increments x actions.step reaches {terms['increment'][0]:.3g}, "
-                          f"beyond float32; allowed: at most {F32_MAX / 2:.3g}")
+        raise ConfigError(
+            f"{source}: actions.increments x actions.step reaches {terms['increment'][0]:.3g}, "
+            f"beyond float32; allowed: at most {F32_MAX / 2:.3g}"
+        )
     rw = cfg["reward"]
     kind = rewards.get(rw["kind"])
     if fails("scale"):
         # safe_power clips beta * d^n there: a larger scale would be clipped at every distance.
         key, value, formula = kind.saturation(rw)
-        raise ConfigError(f"{source}: {key} is {value:.3g}; {formula} saturates at 2**115 = "
-                          f"{2.0**rewards.LOG2_MAX_MAGNITUDE:.3g}; allowed: at most that")
+        raise ConfigError(
+            f"{source}: {key} is {value:.3g}; {formula} saturates at 2**115 = "
+            f"{2.0**rewards.LOG2_MAX_MAGNITUDE:.3g}; allowed: at most that"
+        )
     R = terms["reward"][0]
     keys = kind.magnitude_keys
     if fails("reward"):
         raise ConfigError(f"{source}: rewards could reach {R:.3g} ({keys}), beyond float32's {F32_MAX:.3g}")
     if fails("return"):
-        raise ConfigError(f"{source}: an episode's return could reach {terms['return'][0]:.3g} (rewards up to "
-                          f"{R:.3g} from {keys}, times env.max_steps), beyond float32's {F32_MAX:.3g}")
+        raise ConfigError(
+            f"{source}: an episode's return could reach {terms['return'][0]:.3g} (rewards up to "
+            f"{R:.3g} from {keys}, times env.max_steps), beyond float32's {F32_MAX:.3g}"
+        )
     if fails("q"):
         M = _q_value_bound(cfg, R)
-        raise ConfigError(f"{source}: Q values could reach {M:.3g} (rewards up to {R:.3g} from {keys}, "
-                          f"over experiment.episodes x env.max_steps updates at agent.alpha, "
-                          f"with agent.gamma = {cfg['agent']['gamma']} and agent.q_init), beyond "
-                          f"float32's {F32_MAX:.3g}: lower one of them or set agent.gamma < 1")
+        raise ConfigError(
+            f"{source}: Q values could reach {M:.3g} (rewards up to {R:.3g} from {keys}, "
+            f"over experiment.episodes x env.max_steps updates at agent.alpha, "
+            f"with agent.gamma = {cfg['agent']['gamma']} and agent.q_init), beyond "
+            f"float32's {F32_MAX:.3g}: lower one of them or set agent.gamma < 1"
+        )
 
 
 # -- goals within reach -----------------------------------------------------------
+
 
 def goal_gap(cfg: dict):
     """(gap, allowed) of ``annulus`` goals, None for ``joints`` goals (the
@@ -639,7 +683,9 @@ def check_goal_reach(cfg: dict, source: str = "config"):
         allowed = f"env.goal_r_high <= {r_max:.6g}"
     else:
         allowed = f"|env.goal_z| <= {min(reach, height) + tol:.6g}"
-    raise ConfigError(f"{source}: annulus goals out of reach: at {where} a goal lies {gaps[0]:.4g} from "
-                      f"anything the robot reaches (at most {reach:.6g} from its base, {radial:.6g} from its "
-                      f"base axis and {height:.6g} from its base plane), more than env.tolerance = {tol:g}; "
-                      f"allowed: {allowed}")
+    raise ConfigError(
+        f"{source}: annulus goals out of reach: at {where} a goal lies {gaps[0]:.4g} from "
+        f"anything the robot reaches (at most {reach:.6g} from its base, {radial:.6g} from its "
+        f"base axis and {height:.6g} from its base plane), more than env.tolerance = {tol:g}; "
+        f"allowed: {allowed}"
+    )

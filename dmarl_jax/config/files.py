@@ -44,8 +44,7 @@ def shipped_path(name: str) -> Path:
     """
     stem, names = _stem(name), shipped()
     if stem not in names:
-        raise ConfigError(f"{name}: no shipped config of that name{suggest(stem, names)}; "
-                          f"allowed: {', '.join(names)}")
+        raise ConfigError(f"{name}: no shipped config of that name{suggest(stem, names)}; allowed: {', '.join(names)}")
     return shipped_folder() / f"{stem}{SUFFIX}"
 
 
@@ -78,8 +77,9 @@ def find(path) -> Path:
         stem = _stem(text)
         if stem in names:
             return shipped_folder() / f"{stem}{SUFFIX}"
-        raise ConfigError(f"{text}: no such config file, nor a shipped config of that name"
-                          f"{suggest(stem, names)}; {allowed}")
+        raise ConfigError(
+            f"{text}: no such config file, nor a shipped config of that name{suggest(stem, names)}; {allowed}"
+        )
     stem = _stem(given.name)
     hint = f" (the shipped config {stem!r} is found by its name alone)" if stem in names else ""
     raise ConfigError(f"{text}: no such config file{hint}; {allowed}")
@@ -93,8 +93,10 @@ def shipped_listing() -> list[str]:
     for name in shipped():
         cfg = load(shipped_path(name))
         sweep = f", a {cfg['sweep']['mode']} sweep" if cfg.get("sweep") else ""
-        lines.append(f"{name:<{width}}  experiment {cfg['experiment']['name']}, robot {cfg['robot']['name']}, "
-                     f"{cfg['experiment']['restarts']} restarts{sweep}")
+        lines.append(
+            f"{name:<{width}}  experiment {cfg['experiment']['name']}, robot {cfg['robot']['name']}, "
+            f"{cfg['experiment']['restarts']} restarts{sweep}"
+        )
     return lines
 
 
@@ -130,9 +132,12 @@ def load(path, progress: Progress | None = None) -> dict:
 # What the nesting scan of TOML text stops at: strings (skipped whole),
 # comments, and the brackets of arrays, inline tables and table headers.
 _TOKEN = re.compile(r'"""|\'\'\'|["\'#\[\]{}]')
-_STRING_END = {'"': re.compile(r'(?:[^"\\\n]|\\.)*"?'), "'": re.compile(r"[^'\n]*'?"),
-               '"""': re.compile(r'(?:[^"\\]|\\.|"(?!""))*(?:"""|$)"{0,2}', re.DOTALL),
-               "'''": re.compile(r"(?:[^']|'(?!''))*(?:'''|$)'{0,2}", re.DOTALL)}
+_STRING_END = {
+    '"': re.compile(r'(?:[^"\\\n]|\\.)*"?'),
+    "'": re.compile(r"[^'\n]*'?"),
+    '"""': re.compile(r'(?:[^"\\]|\\.|"(?!""))*(?:"""|$)"{0,2}', re.DOTALL),
+    "'''": re.compile(r"(?:[^']|'(?!''))*(?:'''|$)'{0,2}", re.DOTALL),
+}
 
 
 def too_deep_key(text: str) -> str | None:
@@ -156,7 +161,7 @@ def too_deep_key(text: str) -> str | None:
             pos = n if end < 0 else end
         elif tok in "]}":
             depth, pos = max(depth - 1, 0), i + 1
-        elif depth == 0 and tok == "[" and not text[text.rfind("\n", 0, i) + 1:i].strip():
+        elif depth == 0 and tok == "[" and not text[text.rfind("\n", 0, i) + 1 : i].strip():
             # A table header: the section of the keys that follow.
             end = text.find("\n", i)
             pos = n if end < 0 else end
@@ -166,7 +171,7 @@ def too_deep_key(text: str) -> str | None:
                 value_start = i
             depth, pos = depth + 1, i + 1
             if depth > MAX_NESTING:
-                line = text[text.rfind("\n", 0, value_start) + 1:value_start]
+                line = text[text.rfind("\n", 0, value_start) + 1 : value_start]
                 key = line.split("=", 1)[0].strip()
                 return f"{section}.{key}" if section else key
 
@@ -271,8 +276,10 @@ def apply_sets(cfg: dict, overrides, progress: Progress | None = None) -> dict:
             continue
         new = set_value(cfg, key, value, source=f"--set {key}", progress=progress)  # a bad value is named first
         if key in grids.swept_keys(cfg.get("sweep")):
-            raise ConfigError(f"--set {key}: {cfg['experiment']['name']}'s sweep varies {key}; "
-                              f"change its values in [sweep] instead (or --set sweep.grid=...)")
+            raise ConfigError(
+                f"--set {key}: {cfg['experiment']['name']}'s sweep varies {key}; "
+                f"change its values in [sweep] instead (or --set sweep.grid=...)"
+            )
         cfg = new
     return cfg
 
@@ -304,13 +311,11 @@ def dumps_sweep(sweep: dict) -> str:
         body = ", ".join(f'"{k}" = {v(x)}' for k, x in sweep["grid"].items())
         lines.append(f"grid = {{ {body} }}")
     elif mode == "settings":
-        rows = ",\n  ".join("{ " + ", ".join(f'"{k}" = {v(x)}' for k, x in s.items()) + " }"
-                            for s in sweep["settings"])
+        rows = ",\n  ".join("{ " + ", ".join(f'"{k}" = {v(x)}' for k, x in s.items()) + " }" for s in sweep["settings"])
         lines.append(f"settings = [\n  {rows},\n]")
     elif mode == "random":
         body = ", ".join(f'"{k}" = {v(x)}' for k, x in sweep["random"].items())
-        lines += [f"random = {{ {body} }}", f"samples = {sweep['samples']}",
-                  f"sample_seed = {sweep['sample_seed']}"]
+        lines += [f"random = {{ {body} }}", f"samples = {sweep['samples']}", f"sample_seed = {sweep['sample_seed']}"]
     for k in ("trace",) + grids.ENGINE_KEYS:
         if k in sweep:
             lines.append(f"{k} = {v(sweep[k])}")

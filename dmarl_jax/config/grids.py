@@ -106,8 +106,9 @@ def _known_keys(raw, source: str) -> dict:
     raw = flatten(raw)
     for k in raw:
         if k not in SWEEP_KEYS:
-            raise ConfigError(f"{source}: unknown key sweep.{k}{S.suggest(k, SWEEP_KEYS)}; "
-                                f"allowed: {', '.join(SWEEP_KEYS)}")
+            raise ConfigError(
+                f"{source}: unknown key sweep.{k}{S.suggest(k, SWEEP_KEYS)}; allowed: {', '.join(SWEEP_KEYS)}"
+            )
     return raw
 
 
@@ -125,8 +126,7 @@ def _grid(raw: dict, source: str) -> dict:
         seen = [json.dumps(v) for v in vals]
         dup = next((v for i, v in enumerate(vals) if seen[i] in seen[:i]), None)
         if dup is not None:
-            raise ConfigError(f"{source}: sweep.grid.{dotted} lists {dup!r} twice; "
-                              f"allowed: distinct values")
+            raise ConfigError(f"{source}: sweep.grid.{dotted} lists {dup!r} twice; allowed: distinct values")
         out[dotted] = vals
     n = math.prod(len(v) for v in out.values())
     if n > MAX_SETTINGS:
@@ -140,17 +140,19 @@ def _settings(raw: dict, source: str) -> dict:
     if not isinstance(sets, list) or not sets or not all(isinstance(s, dict) for s in sets):
         raise ConfigError(f"{source}: sweep.settings must be a non-empty list of tables")
     if len(sets) > MAX_SETTINGS:
-        raise ConfigError(f"{source}: sweep.settings has {len(sets)} entries; "
-                          f"allowed: at most {MAX_SETTINGS}")
+        raise ConfigError(f"{source}: sweep.settings has {len(sets)} entries; allowed: at most {MAX_SETTINGS}")
     out = []
     first: dict[str, int] = {}
     for i, s in enumerate(sets):
-        ov = {d: S.coerce(S.field_of(d, f"{source}: sweep.settings[{i}]"), v,
-                          f"{source}: sweep.settings[{i}].{d}") for d, v in s.items()}
+        ov = {
+            d: S.coerce(S.field_of(d, f"{source}: sweep.settings[{i}]"), v, f"{source}: sweep.settings[{i}].{d}")
+            for d, v in s.items()
+        }
         text = json.dumps(sorted(ov.items()))
         if text in first:
-            raise ConfigError(f"{source}: sweep.settings[{i}] repeats sweep.settings[{first[text]}]; "
-                              f"allowed: distinct settings")
+            raise ConfigError(
+                f"{source}: sweep.settings[{i}] repeats sweep.settings[{first[text]}]; allowed: distinct settings"
+            )
         first[text] = i
         out.append(ov)
     return {"settings": out}
@@ -168,12 +170,15 @@ def _random(raw: dict, source: str) -> dict:
         if field.kind not in ("float", "floats") or not isinstance(bounds, list) or len(bounds) != 2:
             raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high] of a float key")
         if any(v is None or isinstance(v, bool) or not isinstance(v, (int, float)) for v in bounds):
-            raise ConfigError(f"{source}: sweep.random.{dotted} must be [low, high], two numbers; "
-                              f"got {S.short(bounds)}")
+            raise ConfigError(
+                f"{source}: sweep.random.{dotted} must be [low, high], two numbers; got {S.short(bounds)}"
+            )
         lo, hi = (S.coerce(field, v, f"{source}: sweep.random.{dotted}") for v in bounds)
         if lo >= hi:
-            raise ConfigError(f"{source}: sweep.random.{dotted}: low {lo} must be below high {hi} "
-                              f"(for one value, set {dotted} itself or use sweep.grid)")
+            raise ConfigError(
+                f"{source}: sweep.random.{dotted}: low {lo} must be below high {hi} "
+                f"(for one value, set {dotted} itself or use sweep.grid)"
+            )
         out[dotted] = [lo, hi]
     samples = _int(raw, "samples", source, 1, 16)
     if samples > MAX_SETTINGS:
@@ -205,14 +210,22 @@ def _engine_options(raw: dict, sweep: dict, source: str) -> dict:
     if "plot_axes" in raw:
         axes = raw["plot_axes"]
         swept = swept_keys(sweep)
-        if (not isinstance(axes, list) or len(axes) != 2 or not all(isinstance(a, str) for a in axes)
-                or axes[0] == axes[1]):
-            raise ConfigError(f"{source}: sweep.plot_axes must be two different swept keys, got {axes!r}; "
-                                f"allowed: {', '.join(swept) or 'none (nothing is swept)'}")
+        if (
+            not isinstance(axes, list)
+            or len(axes) != 2
+            or not all(isinstance(a, str) for a in axes)
+            or axes[0] == axes[1]
+        ):
+            raise ConfigError(
+                f"{source}: sweep.plot_axes must be two different swept keys, got {axes!r}; "
+                f"allowed: {', '.join(swept) or 'none (nothing is swept)'}"
+            )
         for a in axes:
             if a not in swept:
-                raise ConfigError(f"{source}: sweep.plot_axes names {a!r}, which is not swept"
-                                    f"{S.suggest(a, swept)}; allowed: {', '.join(swept) or 'none'}")
+                raise ConfigError(
+                    f"{source}: sweep.plot_axes names {a!r}, which is not swept"
+                    f"{S.suggest(a, swept)}; allowed: {', '.join(swept) or 'none'}"
+                )
         out["plot_axes"] = list(axes)
     return out
 
@@ -258,8 +271,9 @@ def expand(cfg: dict) -> list[dict]:
     rng = np.random.default_rng(sweep["sample_seed"])
     keys = list(sweep["random"])
     draws = rng.uniform(size=(sweep["samples"], len(keys)))
-    return [{k: float(lo + u * (hi - lo)) for k, (lo, hi), u in zip(keys, sweep["random"].values(), row)}
-            for row in draws]
+    return [
+        {k: float(lo + u * (hi - lo)) for k, (lo, hi), u in zip(keys, sweep["random"].values(), row)} for row in draws
+    ]
 
 
 def setting_id(overrides: dict) -> int:

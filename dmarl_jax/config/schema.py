@@ -57,6 +57,7 @@ def _rng(lo, hi, lo_open=False, hi_open=False):
         ok_lo = x > lo if lo_open else x >= lo
         ok_hi = x < hi if hi_open else x <= hi
         return ok_lo and ok_hi
+
     text = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
     return check, text
 
@@ -83,8 +84,9 @@ UNIT = _rng(0, 1)
 SCHEMA: dict[str, dict[str, Field]] = {
     "experiment": {
         "name": _f("str", "run", "label of the experiment in tables and folders", static=True),
-        "seed": _f("int", 0, "base seed; each (setting, restart) folds in its own index", static=True,
-                   rng=_rng(0, 2**31 - 1)),
+        "seed": _f(
+            "int", 0, "base seed; each (setting, restart) folds in its own index", static=True, rng=_rng(0, 2**31 - 1)
+        ),
         "restarts": _f("int", 30, "independent runs per setting", static=True, rng=_rng(1, 10**7)),
         "episodes": _f("int", 100, "episodes per run", static=True, rng=_rng(1, 10**6)),
     },
@@ -92,29 +94,40 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "name": _f("str", "planar_3link", "robot model", static=True, choices=tuple(robots.ROBOTS)),
         "n_links": _f("int", 3, "links of planar_chain", static=True, rng=_rng(1, 64)),
         "lengths": _f("floats_or_none", None, "link lengths of a planar robot (default: paper Table 1)"),
-        "joints": _f("str", "continuous", "revolute joints of a planar or dh robot wrap (continuous) or clip "
-                     "to their limits", static=True, choices=("continuous", "clipped")),
+        "joints": _f(
+            "str",
+            "continuous",
+            "revolute joints of a planar or dh robot wrap (continuous) or clip to their limits",
+            static=True,
+            choices=("continuous", "clipped"),
+        ),
         "d4_max": _f("float", 2.0, "SCARA prismatic range [0, d4_max]", rng=POS),
-        "joint_types": _f("str", None, 'dh: one character per joint, "R" revolute or "P" prismatic, e.g. "RRRP"',
-                          static=True),
+        "joint_types": _f(
+            "str", None, 'dh: one character per joint, "R" revolute or "P" prismatic, e.g. "RRRP"', static=True
+        ),
         "a": _f("floats_or_none", None, "dh: link lengths a_i along x_i"),
         "alpha": _f("floats_or_none", None, "dh: link twists alpha_i about x_i (rad)"),
         "d": _f("floats_or_none", None, "dh: offsets d_i along z_{i-1} (a prismatic joint's variable adds to it)"),
-        "theta": _f("floats_or_none", None, "dh: offsets theta_i about z_{i-1} (rad; a revolute joint's "
-                    "variable adds to it)"),
+        "theta": _f(
+            "floats_or_none", None, "dh: offsets theta_i about z_{i-1} (rad; a revolute joint's variable adds to it)"
+        ),
         "lower": _f("floats_or_none", None, "dh: lower joint limits (default -pi, or 0 for prismatic joints)"),
         "upper": _f("floats_or_none", None, "dh: upper joint limits (default pi, or 1 for prismatic joints)"),
         "home": _f("floats_or_none", None, "dh: the pose every episode starts from (default 0 within the limits)"),
     },
     "env": {
-        "max_steps": _f("int", 400, "step limit of an episode (truncation)", static=True,
-                        rng=_rng(1, 10**7)),
+        "max_steps": _f("int", 400, "step limit of an episode (truncation)", static=True, rng=_rng(1, 10**7)),
         "tolerance": _f("float", 1.0, "goal reached when distance <= tolerance", rng=POS),
         "start": _f("str", "home", "episode start pose", static=True, choices=env_mod.START_MODES),
         "goal": _f("str", "joints", "goal sampling", static=True, choices=env_mod.GOAL_MODES),
-        "kinematics": _f("str", "exact", "exact: positions from sin/cos of the joints; rotated: each joint's "
-                         "(cos, sin) carried and turned by its increment (faster, within rounding)",
-                         static=True, choices=env_mod.KINEMATICS),
+        "kinematics": _f(
+            "str",
+            "exact",
+            "exact: positions from sin/cos of the joints; rotated: each joint's "
+            "(cos, sin) carried and turned by its increment (faster, within rounding)",
+            static=True,
+            choices=env_mod.KINEMATICS,
+        ),
         "goal_q_low": _f("floats_or_none", None, "joints goals: lower corner of the sampled box (default: limits)"),
         "goal_q_high": _f("floats_or_none", None, "joints goals: upper corner (default: limits)"),
         "goal_r_low": _f("float", 20.0, "annulus goals: inner radius", rng=NONNEG),
@@ -125,52 +138,89 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "goal_z": _f("float_or_home", "home", "annulus goals: z, or 'home' for the tool z at home"),
     },
     "observation": {
-        "kind": _f("str", "indices", "indices: each agent's state index (the tabular learners'); continuous: a "
-                   "float32 vector of the joints' cos and sin and the tool and goal positions (function "
-                   "approximators: dmarl_jax.make, the PPO baseline)", static=True, choices=observations.KINDS),
-        "joint_bins": _f("ints", 0, "joint-angle bins per agent (one count, or one per joint); 0 = goal index "
-                         "only", static=True,
-                         rng=_rng(0, 4096)),
-        "angle": _f("str", "relative", "binned joint feature", static=True,
-                    choices=observations.ANGLE_MODES),
+        "kind": _f(
+            "str",
+            "indices",
+            "indices: each agent's state index (the tabular learners'); continuous: a "
+            "float32 vector of the joints' cos and sin and the tool and goal positions (function "
+            "approximators: dmarl_jax.make, the PPO baseline)",
+            static=True,
+            choices=observations.KINDS,
+        ),
+        "joint_bins": _f(
+            "ints",
+            0,
+            "joint-angle bins per agent (one count, or one per joint); 0 = goal index only",
+            static=True,
+            rng=_rng(0, 4096),
+        ),
+        "angle": _f("str", "relative", "binned joint feature", static=True, choices=observations.ANGLE_MODES),
         "dead_zone": _f("float", 0.0, "half-width of the zero band of the goal index", rng=NONNEG),
     },
     "actions": {
-        "increments": _f("floats", [-2.0, -1.0, 0.0, 1.0, 2.0], "action multipliers (count is static)",
-                         static=True),
+        "increments": _f("floats", [-2.0, -1.0, 0.0, 1.0, 2.0], "action multipliers (count is static)", static=True),
         "step": _f("floats", 0.01, "increment unit, one number or one per joint", rng=POS),
     },
     "reward": {
-        "kind": _f("str", "continuous", "reward function (dmarl_jax/core/rewards/)", static=True,
-                   choices=rewards.NAMES),
+        "kind": _f(
+            "str", "continuous", "reward function (dmarl_jax/core/rewards/)", static=True, choices=rewards.NAMES
+        ),
         # Every kind's own keys, as its module declares them.
         **{key: declared(p) for key, p in rewards.PARAMS.items()},
-        "elbow_joint": _f("int", 1, "joint whose angle a reward reads (the authors kind penalises it when "
-                          "negative)", static=True, rng=_rng(0, 63)),
-        "shaping": _f("bool", False, "add potential-based progress shaping gamma_s Phi(d') - Phi(d), "
-                      "Phi = -shaping_beta d^shaping_n (Ng et al. 1999)", static=True),
+        "elbow_joint": _f(
+            "int",
+            1,
+            "joint whose angle a reward reads (the authors kind penalises it when negative)",
+            static=True,
+            rng=_rng(0, 63),
+        ),
+        "shaping": _f(
+            "bool",
+            False,
+            "add potential-based progress shaping gamma_s Phi(d') - Phi(d), "
+            "Phi = -shaping_beta d^shaping_n (Ng et al. 1999)",
+            static=True,
+        ),
         "shaping_beta": _f("float", 1.0, "shaping: scale of the potential", rng=POS),
         "shaping_n": _f("float", 1.0, "shaping: exponent of the potential", rng=_rng(0, 64)),
-        "shaping_gamma": _f("float", None, "shaping: gamma_s (default: agent.gamma, policy-invariant)",
-                            rng=UNIT),
+        "shaping_gamma": _f("float", None, "shaping: gamma_s (default: agent.gamma, policy-invariant)", rng=UNIT),
     },
     "agent": {
-        "learner": _f("str", "sarsa", "TD learner (dmarl_jax/agents/learners/)", static=True,
-                      choices=learners.NAMES),
-        "architecture": _f("str", "per_joint", "one agent per joint (paper) or one centralized agent "
-                           "over the product state and joint action (dmarl_jax/agents/architectures/)",
-                           static=True, choices=architectures.NAMES),
-        "tie_break": _f("str", "random", "equal maximal Q values: a random one (default) or the first "
-                        "action (MATLAB's max, authors' code)", static=True, choices=TIE_BREAKS),
-        "bootstrap_terminal": _f("bool", False, "the TD target at a reached goal adds gamma Q(s', a') "
-                                 "(authors' code); default: a termination does not bootstrap", static=True),
+        "learner": _f("str", "sarsa", "TD learner (dmarl_jax/agents/learners/)", static=True, choices=learners.NAMES),
+        "architecture": _f(
+            "str",
+            "per_joint",
+            "one agent per joint (paper) or one centralized agent "
+            "over the product state and joint action (dmarl_jax/agents/architectures/)",
+            static=True,
+            choices=architectures.NAMES,
+        ),
+        "tie_break": _f(
+            "str",
+            "random",
+            "equal maximal Q values: a random one (default) or the first action (MATLAB's max, authors' code)",
+            static=True,
+            choices=TIE_BREAKS,
+        ),
+        "bootstrap_terminal": _f(
+            "bool",
+            False,
+            "the TD target at a reached goal adds gamma Q(s', a') "
+            "(authors' code); default: a termination does not bootstrap",
+            static=True,
+        ),
         # alpha, gamma, epsilon, ... and every learner's own keys, as the
         # agents layer and each learner's module declare them.
         **{key: declared(p) for key, p in agent_params.PARAMS.items()},
     },
     "metrics": {
-        "definition": _f("str", convergence.DEFAULT_DEFINITION, "headline episodes-to-convergence definition "
-                         "(dmarl_jax/core/convergence.py)", static=True, choices=tuple(convergence.DEFINITIONS)),
+        "definition": _f(
+            "str",
+            convergence.DEFAULT_DEFINITION,
+            "headline episodes-to-convergence definition (dmarl_jax/core/convergence.py)",
+            static=True,
+            choices=tuple(convergence.DEFINITIONS),
+        ),
     },
 }
 
@@ -216,8 +266,10 @@ def too_deep(value, limit: int = MAX_NESTING) -> bool:
 
 def nesting_error(where: str) -> ConfigError:
     """The error of a value that nests too deep (:func:`too_deep`)."""
-    return ConfigError(f"{where}: arrays or tables nested more than {MAX_NESTING} deep; allowed: at most "
-                       f"{MAX_NESTING} levels of nesting")
+    return ConfigError(
+        f"{where}: arrays or tables nested more than {MAX_NESTING} deep; allowed: at most "
+        f"{MAX_NESTING} levels of nesting"
+    )
 
 
 def coerce(field: Field, value, where: str):
@@ -252,8 +304,13 @@ def coerce(field: Field, value, where: str):
     if value is None and field.default is None:
         return None
     if isinstance(value, (list, dict)) and k in ("int", "float", "bool", "str", "float_or_home"):
-        kind = {"int": "an integer", "float": "a number", "bool": "true or false",
-                "str": "a string", "float_or_home": 'a number or "home"'}[k]
+        kind = {
+            "int": "an integer",
+            "float": "a number",
+            "bool": "true or false",
+            "str": "a string",
+            "float_or_home": 'a number or "home"',
+        }[k]
         fail(f"{kind} (one value; to try several, use a [sweep] grid)")
     if k == "int":
         if isinstance(value, bool) or not isinstance(value, int):
@@ -303,18 +360,20 @@ def field_of(dotted: str, source: str = "config") -> Field:
         raise ConfigError(f"{source}: {dotted!r} must be written section.key, e.g. agent.alpha")
     section, key = dotted.split(".")
     if section not in SCHEMA:
-        raise ConfigError(f"{source}: unknown section [{section}]{suggest(section, SCHEMA)}; "
-                          f"allowed: {', '.join(SCHEMA)}")
+        raise ConfigError(
+            f"{source}: unknown section [{section}]{suggest(section, SCHEMA)}; allowed: {', '.join(SCHEMA)}"
+        )
     if key not in SCHEMA[section]:
-        raise ConfigError(f"{source}: unknown key {section}.{key}{suggest(key, SCHEMA[section])}; "
-                          f"allowed: {', '.join(SCHEMA[section])}")
+        raise ConfigError(
+            f"{source}: unknown key {section}.{key}{suggest(key, SCHEMA[section])}; "
+            f"allowed: {', '.join(SCHEMA[section])}"
+        )
     return SCHEMA[section][key]
 
 
 def defaults() -> dict:
     """The full config with every default (a fresh dict)."""
     return {s: {k: copy.deepcopy(f.default) for k, f in fields.items()} for s, fields in SCHEMA.items()}
-
 
 
 def coerce_sections(raw, source: str = "config") -> dict:
@@ -331,8 +390,9 @@ def coerce_sections(raw, source: str = "config") -> dict:
         if section == "sweep":
             continue
         if section not in SCHEMA:
-            raise ConfigError(f"{source}: unknown section [{section}]{suggest(section, SECTIONS)}; "
-                              f"allowed: {', '.join(SECTIONS)}")
+            raise ConfigError(
+                f"{source}: unknown section [{section}]{suggest(section, SECTIONS)}; allowed: {', '.join(SECTIONS)}"
+            )
         if not isinstance(body, dict):
             raise ConfigError(f"{source}: [{section}] must be a table")
         for key, value in body.items():

@@ -110,13 +110,18 @@ class Definition:
 DEFINITIONS = {
     d.name: d
     for d in (
-        Definition("sustained_success", sustained_success,
-                   "first success from which every 10-episode window has >= 90% successes"),
-        Definition("success_thereafter", success_thereafter,
-                   "first episode from which every episode succeeds (>= 5 left)"),
+        Definition(
+            "sustained_success",
+            sustained_success,
+            "first success from which every 10-episode window has >= 90% successes",
+        ),
+        Definition(
+            "success_thereafter", success_thereafter, "first episode from which every episode succeeds (>= 5 left)"
+        ),
         Definition("first_streak", first_streak, "first of 3 consecutive successes"),
-        Definition("steps_plateau", steps_plateau,
-                   "10-episode mean steps stays <= 1.25 x final median; final success >= 50%"),
+        Definition(
+            "steps_plateau", steps_plateau, "10-episode mean steps stays <= 1.25 x final median; final success >= 50%"
+        ),
     )
 }
 #: The default definition (the config's ``metrics.definition``).

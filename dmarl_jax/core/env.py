@@ -81,9 +81,14 @@ class EnvSpec:
     observation: str = "indices"
 
     def __post_init__(self):
-        checks = (("angle_mode", observations.ANGLE_MODES), ("goal_mode", GOAL_MODES),
-                  ("start", START_MODES), ("reward_kind", rewards.REWARD_KINDS),
-                  ("kinematics", KINEMATICS), ("observation", observations.KINDS))
+        checks = (
+            ("angle_mode", observations.ANGLE_MODES),
+            ("goal_mode", GOAL_MODES),
+            ("start", START_MODES),
+            ("reward_kind", rewards.REWARD_KINDS),
+            ("kinematics", KINEMATICS),
+            ("observation", observations.KINDS),
+        )
         for field, allowed in checks:
             if getattr(self, field) not in allowed:
                 raise ValueError(f"EnvSpec.{field} must be one of {allowed}, got {getattr(self, field)!r}")
@@ -175,7 +180,7 @@ def distance(goal: jnp.ndarray, pos: jnp.ndarray) -> jnp.ndarray:
 
 def uniforms_from_bits(bits: jnp.ndarray) -> jnp.ndarray:
     """Uniform float32 in [0, 1) from uint32 words (24 random bits each)."""
-    return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
+    return (bits >> 8).astype(jnp.float32) * jnp.float32(2.0**-24)
 
 
 class Evaluation(NamedTuple):
@@ -231,8 +236,12 @@ class ReachEnv:
         turn = jnp.stack([jnp.cos(inc), jnp.sin(inc)], axis=-1)
         identity = jnp.asarray([1.0, 0.0], jnp.float32)
         step = jnp.where(robot.prismatic[:, None, None], identity, turn)
-        return JointTrigTables(step=step, lower=joint_trig(robot, robot.lower),
-                               upper=joint_trig(robot, robot.upper), home=joint_trig(robot, robot.home))
+        return JointTrigTables(
+            step=step,
+            lower=joint_trig(robot, robot.lower),
+            upper=joint_trig(robot, robot.upper),
+            home=joint_trig(robot, robot.home),
+        )
 
     def _tables(self, params: EnvParams, tables):
         if not self.rotated:
@@ -253,8 +262,9 @@ class ReachEnv:
         return jnp.stack([x, y, params.goal_z])
 
     # -- the pieces of reset and step ----------------------------------------
-    def start(self, goal: jnp.ndarray, params: EnvParams, last: EnvState | None = None,
-              tables: JointTrigTables | None = None) -> EnvState:
+    def start(
+        self, goal: jnp.ndarray, params: EnvParams, last: EnvState | None = None, tables: JointTrigTables | None = None
+    ) -> EnvState:
         """An episode's first state: the goal, t = 0, and the home pose (or,
         in ``continue`` mode, where ``last``, the finished episode's state,
         ended)."""
@@ -266,8 +276,9 @@ class ReachEnv:
             trig = None if tables is None else (joint_trig(params.robot, q) if last.trig is None else last.trig)
         return EnvState(q=q, goal=goal, t=jnp.zeros((), jnp.int32), trig=trig)
 
-    def advance(self, state: EnvState, actions: jnp.ndarray, params: EnvParams,
-                tables: JointTrigTables | None = None) -> EnvState:
+    def advance(
+        self, state: EnvState, actions: jnp.ndarray, params: EnvParams, tables: JointTrigTables | None = None
+    ) -> EnvState:
         """The state after one action per joint ([J] int32 indices into
         ``params.increments``), one step later."""
         robot = params.robot
@@ -280,8 +291,11 @@ class ReachEnv:
         turned = rotate(trig, tables.step[jnp.arange(robot.n_joints), actions])
         # A clipped joint that hit a limit takes the limit's exact pair.
         clipped = ~robot.wrap & ~robot.prismatic
-        trig = jnp.where((clipped & (unclipped < robot.lower))[:, None], tables.lower,
-                         jnp.where((clipped & (unclipped > robot.upper))[:, None], tables.upper, turned))
+        trig = jnp.where(
+            (clipped & (unclipped < robot.lower))[:, None],
+            tables.lower,
+            jnp.where((clipped & (unclipped > robot.upper))[:, None], tables.upper, turned),
+        )
         return EnvState(q=q, goal=state.goal, t=state.t + 1, trig=trig)
 
     def evaluate(self, state: EnvState, params: EnvParams) -> Evaluation:
@@ -300,18 +314,20 @@ class ReachEnv:
         if self.spec.observation == "continuous":
             obs = observations.continuous(params.robot, state.q, pos, state.goal)
         else:
-            obs = observations.observe(params.robot, state.q, pos, state.goal, params.dead_zone,
-                                       self.spec.n_bins, self.spec.angle_mode)
-        return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached,
-                          truncated=truncated)
+            obs = observations.observe(
+                params.robot, state.q, pos, state.goal, params.dead_zone, self.spec.n_bins, self.spec.angle_mode
+            )
+        return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached, truncated=truncated)
 
     # -- gymnax's protocol ----------------------------------------------------
     @property
     def default_params(self) -> EnvParams:
         """The params ``reset`` and ``step`` use when given none."""
         if self._params is None:
-            raise ValueError("this ReachEnv has no default params: pass params to reset and step, or build "
-                             "the env with dmarl_jax.make(name) or ReachEnv(spec, params)")
+            raise ValueError(
+                "this ReachEnv has no default params: pass params to reset and step, or build "
+                "the env with dmarl_jax.make(name) or ReachEnv(spec, params)"
+            )
         return self._params
 
     @property
@@ -338,8 +354,7 @@ class ReachEnv:
             return spaces.box(low, high, (observations.n_features(J),), jnp.float32)
         return spaces.MultiDiscrete([self.spec.n_states] * J)
 
-    def reset_env(self, key, params: EnvParams, state: EnvState | None = None,
-                  tables: JointTrigTables | None = None):
+    def reset_env(self, key, params: EnvParams, state: EnvState | None = None, tables: JointTrigTables | None = None):
         """(obs, state) of a new episode with a goal drawn from ``key``.
         ``state`` (optional) is the finished episode's, from which
         ``continue`` mode starts. ``tables``: the ``rotated`` kinematics'
@@ -348,13 +363,15 @@ class ReachEnv:
         new = self.start(self.sample_goal(u, params), params, state, tables)
         return self.evaluate(new, params).obs, new
 
-    def reset(self, key, params: EnvParams | None = None, state: EnvState | None = None,
-              tables: JointTrigTables | None = None):
+    def reset(
+        self, key, params: EnvParams | None = None, state: EnvState | None = None, tables: JointTrigTables | None = None
+    ):
         """:meth:`reset_env` with :attr:`default_params` when ``params`` is None."""
         return self.reset_env(key, self.default_params if params is None else params, state, tables)
 
-    def step_env(self, key, state: EnvState, action: jnp.ndarray, params: EnvParams,
-                 tables: JointTrigTables | None = None):
+    def step_env(
+        self, key, state: EnvState, action: jnp.ndarray, params: EnvParams, tables: JointTrigTables | None = None
+    ):
         """One step with one action per joint ([J] int32 indices into
         ``params.increments``), without a reset.
 
@@ -369,8 +386,14 @@ class ReachEnv:
         ev = self.evaluate(new, params)
         return ev.obs, new, ev.reward, ev.terminated, {**_info(ev), "truncated": ev.truncated}
 
-    def step(self, key, state: EnvState, action: jnp.ndarray, params: EnvParams | None = None,
-             tables: JointTrigTables | None = None):
+    def step(
+        self,
+        key,
+        state: EnvState,
+        action: jnp.ndarray,
+        params: EnvParams | None = None,
+        tables: JointTrigTables | None = None,
+    ):
         """gymnax's step: :meth:`step_env`, and where the episode ended the
         next one's first observation and state (towards a goal drawn from
         ``key``; in ``continue`` mode from where this one ended).
@@ -419,8 +442,15 @@ class ReachEnv:
         """0.0 where the goal is reached, 1.0 elsewhere."""
         return jnp.where(self.is_terminated(state, params), 0.0, 1.0)
 
-    def autostep(self, state: EnvState, actions: jnp.ndarray, params: EnvParams, reset,
-                 goal: jnp.ndarray, tables: JointTrigTables | None = None):
+    def autostep(
+        self,
+        state: EnvState,
+        actions: jnp.ndarray,
+        params: EnvParams,
+        reset,
+        goal: jnp.ndarray,
+        tables: JointTrigTables | None = None,
+    ):
         """:meth:`step_env`, or where ``reset`` is True the start of a new
         episode towards ``goal`` (the actions are then ignored, and the new
         episode's first observation comes back with no reward, terminated
@@ -436,8 +466,7 @@ class ReachEnv:
         started = self.start(goal, params, state, tables)
         new = jax.tree.map(lambda a, b: jnp.where(reset, a, b), started, stepped)
         ev = self.evaluate(new, params)
-        return (ev.obs, new, jnp.where(reset, 0.0, ev.reward), ev.terminated & ~reset,
-                ev.truncated & ~reset, _info(ev))
+        return (ev.obs, new, jnp.where(reset, 0.0, ev.reward), ev.terminated & ~reset, ev.truncated & ~reset, _info(ev))
 
 
 def _info(ev: Evaluation) -> dict:

@@ -114,9 +114,7 @@ def position_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.nd
     def link(i: int) -> tuple[tuple[tuple[Any, ...], ...], tuple[Any, ...]]:
         c, s = ct[..., i], st[..., i]
         # Columns of R_i = Rz(theta) Rx(alpha) and its offset p_i.
-        Ri = ((c, -s * ca[i], s * sa[i]),
-              (s, c * ca[i], -c * sa[i]),
-              (0.0, sa[i], ca[i]))
+        Ri = ((c, -s * ca[i], s * sa[i]), (s, c * ca[i], -c * sa[i]), (0.0, sa[i], ca[i]))
         pi = (robot.a[i] * c, robot.a[i] * s, d[..., i])
         return Ri, pi
 
@@ -125,8 +123,9 @@ def position_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.nd
         Ri, pi = link(i)
         p = tuple(p[r] + R[r][0] * pi[0] + R[r][1] * pi[1] + R[r][2] * pi[2] for r in range(3))
         if i + 1 < robot.n_joints:
-            R = tuple(tuple(R[r][0] * Ri[0][k] + R[r][1] * Ri[1][k] + R[r][2] * Ri[2][k]
-                            for k in range(3)) for r in range(3))
+            R = tuple(
+                tuple(R[r][0] * Ri[0][k] + R[r][1] * Ri[1][k] + R[r][2] * Ri[2][k] for k in range(3)) for r in range(3)
+            )
     return jnp.stack([jnp.asarray(x, jnp.float32) for x in p])
 
 

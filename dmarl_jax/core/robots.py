@@ -60,8 +60,9 @@ def make_robot(
     home: Sequence[float],
 ) -> Robot:
     """Builds a :class:`Robot` from per-joint sequences, checking shapes."""
-    fields = dict(theta=theta, d=d, a=a, alpha=alpha, prismatic=prismatic,
-                  lower=lower, upper=upper, wrap=wrap, home=home)
+    fields = dict(
+        theta=theta, d=d, a=a, alpha=alpha, prismatic=prismatic, lower=lower, upper=upper, wrap=wrap, home=home
+    )
     sizes = {k: len(v) for k, v in fields.items()}
     if len(set(sizes.values())) != 1:
         raise ValueError(f"robot fields must all have one length per joint, got {sizes}")
@@ -70,15 +71,19 @@ def make_robot(
         raise ValueError(f"robot limits: lower {lower_np} must not exceed upper {upper_np}")
     f32 = lambda x: jnp.asarray(np.asarray(x, np.float32))
     return Robot(
-        theta=f32(theta), d=f32(d), a=f32(a), alpha=f32(alpha),
+        theta=f32(theta),
+        d=f32(d),
+        a=f32(a),
+        alpha=f32(alpha),
         prismatic=jnp.asarray(np.asarray(prismatic, bool)),
-        lower=f32(lower), upper=f32(upper),
-        wrap=jnp.asarray(np.asarray(wrap, bool)), home=f32(home),
+        lower=f32(lower),
+        upper=f32(upper),
+        wrap=jnp.asarray(np.asarray(wrap, bool)),
+        home=f32(home),
     )
 
 
-def planar_chain(n_links: int, lengths: Sequence[float] | None = None,
-                 continuous: bool = True) -> Robot:
+def planar_chain(n_links: int, lengths: Sequence[float] | None = None, continuous: bool = True) -> Robot:
     """An N-link planar chain of revolute joints (a snake-like robot).
 
     Args:
@@ -103,10 +108,15 @@ def planar_chain(n_links: int, lengths: Sequence[float] | None = None,
         raise ValueError(f"planar_chain: lengths must be positive, got {lengths}")
     zeros = [0.0] * n_links
     return make_robot(
-        theta=zeros, d=zeros, a=lengths, alpha=zeros,
+        theta=zeros,
+        d=zeros,
+        a=lengths,
+        alpha=zeros,
         prismatic=[False] * n_links,
-        lower=[-np.pi] * n_links, upper=[np.pi] * n_links,
-        wrap=[continuous] * n_links, home=zeros,
+        lower=[-np.pi] * n_links,
+        upper=[np.pi] * n_links,
+        wrap=[continuous] * n_links,
+        home=zeros,
     )
 
 
@@ -144,9 +154,17 @@ def default_limits(joint_types: str) -> tuple[list[float], list[float]]:
     return [0.0 if p else -np.pi for p in prismatic], [1.0 if p else np.pi for p in prismatic]
 
 
-def dh(a: Sequence[float], alpha: Sequence[float], d: Sequence[float], theta: Sequence[float],
-       joint_types: str, lower: Sequence[float] | None = None, upper: Sequence[float] | None = None,
-       home: Sequence[float] | None = None, continuous: bool = False) -> Robot:
+def dh(
+    a: Sequence[float],
+    alpha: Sequence[float],
+    d: Sequence[float],
+    theta: Sequence[float],
+    joint_types: str,
+    lower: Sequence[float] | None = None,
+    upper: Sequence[float] | None = None,
+    home: Sequence[float] | None = None,
+    continuous: bool = False,
+) -> Robot:
     """Any serial chain from its standard DH table.
 
     Args:
@@ -174,21 +192,42 @@ def dh(a: Sequence[float], alpha: Sequence[float], d: Sequence[float], theta: Se
     if home is None:
         home = [min(max(0.0, lo), hi) for lo, hi in zip(lower, upper)]
     home = list(home)
-    if len(home) == J and len(lower) == J and len(upper) == J and any(
-            not lo <= h <= hi for h, lo, hi in zip(home, lower, upper)):
+    if (
+        len(home) == J
+        and len(lower) == J
+        and len(upper) == J
+        and any(not lo <= h <= hi for h, lo, hi in zip(home, lower, upper))
+    ):
         raise ValueError(f"home {home} must lie within the limits [{lower}, {upper}]")
-    return make_robot(theta=theta, d=d, a=a, alpha=alpha, prismatic=prismatic, lower=lower, upper=upper,
-                      wrap=[continuous and not p for p in prismatic], home=home)
+    return make_robot(
+        theta=theta,
+        d=d,
+        a=a,
+        alpha=alpha,
+        prismatic=prismatic,
+        lower=lower,
+        upper=upper,
+        wrap=[continuous and not p for p in prismatic],
+        home=home,
+    )
 
 
 #: The PUMA 560 in standard DH (metres, radians), from the base: the
 #: shoulder height d1 = 0.6718 and the tool at the wrist centre.
-PUMA560_DH = {"d": (0.6718, 0.0, 0.15005, 0.4318, 0.0, 0.0),
-              "a": (0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
-              "alpha": (np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0)}
+PUMA560_DH = {
+    "d": (0.6718, 0.0, 0.15005, 0.4318, 0.0, 0.0),
+    "a": (0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
+    "alpha": (np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0),
+}
 #: Its usual joint limits, in degrees.
-PUMA560_LIMITS_DEG = ((-160.0, 160.0), (-45.0, 225.0), (-225.0, 45.0), (-110.0, 170.0), (-100.0, 100.0),
-                      (-266.0, 266.0))
+PUMA560_LIMITS_DEG = (
+    (-160.0, 160.0),
+    (-45.0, 225.0),
+    (-225.0, 45.0),
+    (-110.0, 170.0),
+    (-100.0, 100.0),
+    (-266.0, 266.0),
+)
 
 
 def puma560() -> Robot:
@@ -199,8 +238,16 @@ def puma560() -> Robot:
     tool is the wrist centre: joints 4 to 6 orient the tool and move no
     position."""
     lim = np.radians(np.asarray(PUMA560_LIMITS_DEG))
-    return dh(a=PUMA560_DH["a"], alpha=PUMA560_DH["alpha"], d=PUMA560_DH["d"], theta=[0.0] * 6,
-              joint_types="RRRRRR", lower=lim[:, 0], upper=lim[:, 1], home=[0.0] * 6)
+    return dh(
+        a=PUMA560_DH["a"],
+        alpha=PUMA560_DH["alpha"],
+        d=PUMA560_DH["d"],
+        theta=[0.0] * 6,
+        joint_types="RRRRRR",
+        lower=lim[:, 0],
+        upper=lim[:, 1],
+        home=[0.0] * 6,
+    )
 
 
 def reach_bound(robot: Robot, lower=None, upper=None) -> float:
@@ -214,5 +261,4 @@ def reach_bound(robot: Robot, lower=None, upper=None) -> float:
     return float(np.sum(a + d) + np.sum(np.where(np.asarray(robot.prismatic), travel, 0.0)))
 
 
-ROBOTS = {"planar_3link": planar_3link, "scara": scara, "planar_chain": planar_chain, "puma560": puma560,
-          "dh": dh}
+ROBOTS = {"planar_3link": planar_3link, "scara": scara, "planar_chain": planar_chain, "puma560": puma560, "dh": dh}

@@ -44,11 +44,13 @@ def gib(b) -> str:
 
 # -- a run's bytes ---------------------------------------------------------------
 
+
 def _tree_bytes(tree) -> int:
     def nbytes(x):
         if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
             return math.prod(x.shape) * 8  # a threefry key: two uint32 words
         return math.prod(x.shape) * np.dtype(x.dtype).itemsize
+
     return int(sum(nbytes(x) for x in jax.tree.leaves(tree)))
 
 
@@ -71,8 +73,7 @@ def run_bytes(spec: TrainSpec, params: Params) -> dict:
       returned) and ``device`` (estimated device memory of the run in a
       chunk: :data:`CARRY_COPIES` carries plus outputs and inputs).
     """
-    pair = jax.tree.map(lambda x: jax.ShapeDtypeStruct((2,) + np.shape(x)[1:], np.asarray(x).dtype),
-                        params)
+    pair = jax.tree.map(lambda x: jax.ShapeDtypeStruct((2,) + np.shape(x)[1:], np.asarray(x).dtype), params)
     cache_key = (spec, str(jax.tree.map(lambda a: (a.shape, str(a.dtype)), pair)))
     if cache_key in _RUN_BYTES:
         return _RUN_BYTES[cache_key]
@@ -104,6 +105,7 @@ def run_bytes(spec: TrainSpec, params: Params) -> dict:
 
 # -- the device budget and chunk sizes -----------------------------------------------
 
+
 def default_device_budget(device, n_devices: int = 1) -> tuple[float, str]:
     """Bytes a chunk may use per device when no budget is given, and what
     they are: 60% of an accelerator's memory; on a CPU a quarter of the free
@@ -121,8 +123,16 @@ def device_budget(memory_gb: float | None, device, n_devices: int) -> float:
     return memory_gb * 2**30 if memory_gb is not None else default_device_budget(device, n_devices)[0]
 
 
-def chunk_runs(runs: int, per_run: int, budget_bytes: float, n_dev: int, platform: str,
-               want: int | None = None, stored: int | None = None, force: bool = False) -> int:
+def chunk_runs(
+    runs: int,
+    per_run: int,
+    budget_bytes: float,
+    n_dev: int,
+    platform: str,
+    want: int | None = None,
+    stored: int | None = None,
+    force: bool = False,
+) -> int:
     """Runs per chunk of a group of ``runs`` runs of ``per_run`` device
     bytes each: a stored plan's ``stored``; else ``want`` (no more than the
     group needs, rounded up to whole devices); else, when ``want`` is 0 or
@@ -141,7 +151,8 @@ def chunk_runs(runs: int, per_run: int, budget_bytes: float, n_dev: int, platfor
     if fit < 1 and not force:
         raise PlanError(
             f"one run needs about {gib(per_run)} of device memory, more than the budget of "
-            f"{gib(budget_bytes)} per device (sweep.memory_gb / --memory-gb; --force runs anyway)")
+            f"{gib(budget_bytes)} per device (sweep.memory_gb / --memory-gb; --force runs anyway)"
+        )
     per_dev = max(1, min(cap, fit))
     need_per_dev = -(-runs // n_dev)
     per_dev = min(per_dev, need_per_dev)
@@ -154,8 +165,8 @@ def chunk_runs(runs: int, per_run: int, budget_bytes: float, n_dev: int, platfor
 
 # -- the limits ---------------------------------------------------------------------
 
-def check_chunk(name: str, chunk_runs: int, cost: dict, budget_bytes: float, n_dev: int,
-                force: bool = False) -> int:
+
+def check_chunk(name: str, chunk_runs: int, cost: dict, budget_bytes: float, n_dev: int, force: bool = False) -> int:
     """Device bytes a chunk of ``chunk_runs`` runs of ``cost``
     (:func:`run_bytes`) needs per device.
 
@@ -168,7 +179,8 @@ def check_chunk(name: str, chunk_runs: int, cost: dict, budget_bytes: float, n_d
             f"{name}: a chunk of {chunk_runs} runs needs about {gib(chunk_device)} "
             f"per device ({gib(cost['device'])} per run: Q tables {gib(cost['q_tables'])}, "
             f"logs {gib(cost['logs'])}, traces {gib(cost['traces'])}), more than the budget "
-            f"of {gib(budget_bytes)} (sweep.chunk_runs / sweep.memory_gb; --force runs anyway)")
+            f"of {gib(budget_bytes)} (sweep.chunk_runs / sweep.memory_gb; --force runs anyway)"
+        )
     return chunk_device
 
 
@@ -186,7 +198,8 @@ def check_time(runs: int, worst_steps: int, n_dev: int, limit_h: float, force: b
             f"{runs} runs take at most {worst_steps:.3g} run-steps (every episode to the step "
             f"limit), about {worst_h:.3g} h at a nominal {NOMINAL_RUN_STEPS_PER_S:.0e} run-steps/s per "
             f"device on {n_dev} device(s); the limit is {limit_h:g} h (sweep.max_hours / --max-hours; "
-            f"--force runs anyway)")
+            f"--force runs anyway)"
+        )
     return worst_h
 
 
@@ -204,4 +217,5 @@ def check_host(runs: int, host_bytes: int, host_free: float, force: bool = False
         raise PlanError(
             f"the results of {runs} runs take about {gib(host_bytes)} of host memory (twice that "
             f"while results.npz is written), more than half of the {gib(host_free)} free "
-            f"(fewer settings or restarts, sweep.trace = false; --force runs anyway)")
+            f"(fewer settings or restarts, sweep.trace = false; --force runs anyway)"
+        )

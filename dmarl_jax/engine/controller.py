@@ -78,14 +78,21 @@ class Controller:
         """
         path = Path(path)
         if os.path.lexists(path) and not is_controller_file(path):
-            raise ControllerFileError(f"{path} exists and is not a dmarl_jax controller file; it is left as "
-                                      f"it is (remove it or choose another name)")
+            raise ControllerFileError(
+                f"{path} exists and is not a dmarl_jax controller file; it is left as "
+                f"it is (remove it or choose another name)"
+            )
         info = {f"info.{k}": np.asarray(v) for k, v in self.info.items()}
         buf = io.BytesIO()
         # numpy's stub gives savez_compressed a keyword allow_pickle: bool beside **kwds, and mypy matches
         # an unpacked dict of arrays against it too (no "info." key can be allow_pickle).
-        np.savez_compressed(buf, format=np.asarray(FORMAT), config=np.asarray(C.dumps(self.cfg)),
-                            q_tables=np.asarray(self.q_tables, np.float32), **info)  # type: ignore[arg-type]
+        np.savez_compressed(
+            buf,
+            format=np.asarray(FORMAT),
+            config=np.asarray(C.dumps(self.cfg)),
+            q_tables=np.asarray(self.q_tables, np.float32),
+            **info,  # type: ignore[arg-type]
+        )
         path.parent.mkdir(parents=True, exist_ok=True)
         files.atomic_write_bytes(path, buf.getvalue())
         return path
@@ -99,8 +106,10 @@ class Controller:
             tables have the wrong shape or non-finite entries.
           OSError: it cannot be read.
         """
-        what = (f"{path} is not a dmarl_jax controller file (one is written by "
-                f"python -m dmarl_jax.control --config FILE --save FILE.npz, or Controller.save)")
+        what = (
+            f"{path} is not a dmarl_jax controller file (one is written by "
+            f"python -m dmarl_jax.control --config FILE --save FILE.npz, or Controller.save)"
+        )
         try:
             # Our own file object: np.load leaks the one it opens when the
             # file is not a zip.
@@ -124,12 +133,13 @@ class Controller:
             raise ControllerFileError(f"{path}: q_tables has shape {q.shape}, the config needs {want}")
         bad = int(q.size - np.count_nonzero(np.isfinite(q)))
         if bad:
-            raise ControllerFileError(f"{path}: q_tables has {bad} non-finite entries (NaN or inf) of {q.size}; "
-                                      f"a controller's tables must be finite")
+            raise ControllerFileError(
+                f"{path}: q_tables has {bad} non-finite entries (NaN or inf) of {q.size}; "
+                f"a controller's tables must be finite"
+            )
         return cls(cfg=cfg, q_tables=q, info=info)
 
-    def evaluate(self, goals, q_start=None, tie_break: str = "first", key=None,
-                 record: bool = False) -> Reach:
+    def evaluate(self, goals, q_start=None, tie_break: str = "first", key=None, record: bool = False) -> Reach:
         """Sends the controller to every goal independently (vmapped), each
         from ``q_start`` [N, J] (default: the home pose, as training with
         ``env.start = "home"``). Returns :class:`Reach` [N], numpy arrays."""
@@ -138,8 +148,7 @@ class Controller:
         if q_start is None:
             q_start = jnp.broadcast_to(self.params.robot.home, (n, self.spec.env.n_joints))
         fn = greedy.rollouts(self.spec, tie_break, record, chained=False)
-        out = fn(jnp.asarray(self.q_tables), self.params, goals, jnp.asarray(q_start, jnp.float32),
-                 _keys(key, n))
+        out = fn(jnp.asarray(self.q_tables), self.params, goals, jnp.asarray(q_start, jnp.float32), _keys(key, n))
         return Reach(*(np.asarray(x) for x in out))
 
     def follow(self, goals, q0=None, tie_break: str = "first", key=None, record: bool = True) -> Reach:
@@ -172,8 +181,9 @@ def _keys(key, n):
     return jax.random.split(jax.random.key(0) if key is None else key, n)
 
 
-def evaluate_tables(cfg: dict, q_tables, goals, chained: bool = False, tie_break: str = "first",
-                    key=None, record: bool = False) -> Reach:
+def evaluate_tables(
+    cfg: dict, q_tables, goals, chained: bool = False, tie_break: str = "first", key=None, record: bool = False
+) -> Reach:
     """Every restart's greedy policy on the same goals, in one vmapped call:
     how good the controllers of a training run are, not only the one kept.
 
@@ -223,8 +233,10 @@ def one_setting(cfg: dict) -> dict:
     """
     _, configs = setting_configs(cfg)
     if len(configs) != 1:
-        raise ValueError(f"a controller needs one setting; this config's sweep has {len(configs)} "
-                         "(remove [sweep] or fix its values with --set)")
+        raise ValueError(
+            f"a controller needs one setting; this config's sweep has {len(configs)} "
+            "(remove [sweep] or fix its values with --set)"
+        )
     return {k: v for k, v in configs[0].items() if k != "sweep"}
 
 
@@ -239,13 +251,18 @@ def train(cfg: dict) -> tuple[Controller, ExperimentResult]:
     res = run_experiment(one, trace_episodes=(), return_q=True)
     succ, steps = res.arrays["success"][0], res.arrays["steps"][0]
     r = select_restart(succ, steps)
-    info = {"restart": r, "restarts": int(succ.shape[0]), "episodes": int(succ.shape[1]),
-            "train_final_success": float(succ[r, -10:].mean()),
-            "train_seconds": res.compile_s + res.run_s}
+    info = {
+        "restart": r,
+        "restarts": int(succ.shape[0]),
+        "episodes": int(succ.shape[1]),
+        "train_final_success": float(succ[r, -10:].mean()),
+        "train_seconds": res.compile_s + res.run_s,
+    }
     return Controller(cfg=one, q_tables=res.arrays["q_tables"][0, r], info=info), res
 
 
 # -- the size of a rollout over many goals ---------------------------------------------
+
 
 def goal_bytes(spec: TrainSpec, record: bool = False, tables: int = 1) -> dict:
     """Bytes per goal of one vmapped (or scanned) greedy rollout, as the
@@ -278,9 +295,18 @@ def device_budget() -> tuple[float, str]:
     return default_device_budget(jax.devices()[0])
 
 
-def check_goals(spec: TrainSpec, n: int, *, flag: str = "--goals", record: bool = False, tables: int = 1,
-                episodes_per_goal: int = 1, memory_budget: float | None = None,
-                host_free: float | None = None, max_hours: float = DEFAULT_MAX_HOURS) -> dict:
+def check_goals(
+    spec: TrainSpec,
+    n: int,
+    *,
+    flag: str = "--goals",
+    record: bool = False,
+    tables: int = 1,
+    episodes_per_goal: int = 1,
+    memory_budget: float | None = None,
+    host_free: float | None = None,
+    max_hours: float = DEFAULT_MAX_HOURS,
+) -> dict:
     """Refuses, before any work, ``n`` goals whose rollouts would not fit
     the memory or would take too long, with the sweep planner's rules:
     device memory within ``memory_budget``, results within half the free
@@ -319,18 +345,29 @@ def check_goals(spec: TrainSpec, n: int, *, flag: str = "--goals", record: bool 
     worst_h = worst / NOMINAL_RUN_STEPS_PER_S / 3600
     what = f"{per['device']} B per goal" + (f" with {tables} tables at once" if tables > 1 else "")
     if device_b > budget:
-        raise PlanError(f"{flag} {n}: the greedy rollouts need about {gib(device_b)} ({what}), more than the "
-                        f"budget of {gib(budget)} ({which}); allowed: at most {most}")
+        raise PlanError(
+            f"{flag} {n}: the greedy rollouts need about {gib(device_b)} ({what}), more than the "
+            f"budget of {gib(budget)} ({which}); allowed: at most {most}"
+        )
     if host_b > 0.5 * free:
-        raise PlanError(f"{flag} {n}: the results take about {gib(host_b)} of host memory, more than half of "
-                        f"the {gib(free)} free; allowed: at most {most}")
+        raise PlanError(
+            f"{flag} {n}: the results take about {gib(host_b)} of host memory, more than half of "
+            f"the {gib(free)} free; allowed: at most {most}"
+        )
     if n > n_time:
-        raise PlanError(f"{flag} {n}: at most {worst:.3g} steps ({episodes_per_goal} episode(s) per goal to the "
-                        f"step limit {spec.env.max_steps}), about {worst_h:.3g} h at a nominal "
-                        f"{NOMINAL_RUN_STEPS_PER_S:.0e} steps/s; the limit is {max_hours:g} h; "
-                        f"allowed: at most {most}")
-    return {"device_bytes": int(device_b), "host_bytes": int(host_b), "worst_steps": int(worst),
-            "worst_hours": worst_h, "max_goals": most}
+        raise PlanError(
+            f"{flag} {n}: at most {worst:.3g} steps ({episodes_per_goal} episode(s) per goal to the "
+            f"step limit {spec.env.max_steps}), about {worst_h:.3g} h at a nominal "
+            f"{NOMINAL_RUN_STEPS_PER_S:.0e} steps/s; the limit is {max_hours:g} h; "
+            f"allowed: at most {most}"
+        )
+    return {
+        "device_bytes": int(device_b),
+        "host_bytes": int(host_b),
+        "worst_steps": int(worst),
+        "worst_hours": worst_h,
+        "max_goals": most,
+    }
 
 
 def sample_goals(cfg: dict, key, n: int) -> jnp.ndarray:

@@ -86,10 +86,16 @@ def compile_group(group: Group, mesh, exec_runs: int):
     sh = NamedSharding(mesh, P(sharding.AXIS))
     kd = jax.random.key_data(jax.random.key(0))
     key_aval = jax.ShapeDtypeStruct((exec_runs,) + kd.shape, kd.dtype, sharding=sh)
-    params_aval = jax.tree.map(lambda x: jax.ShapeDtypeStruct((exec_runs,) + x.shape[1:], x.dtype,
-                                                              sharding=sh), group.params)
-    cache_key = ("sharded", group.spec, exec_runs, tuple(d.id for d in mesh.devices.flat),
-                 str(jax.tree.map(lambda a: (a.shape, str(a.dtype)), params_aval)))
+    params_aval = jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct((exec_runs,) + x.shape[1:], x.dtype, sharding=sh), group.params
+    )
+    cache_key = (
+        "sharded",
+        group.spec,
+        exec_runs,
+        tuple(d.id for d in mesh.devices.flat),
+        str(jax.tree.map(lambda a: (a.shape, str(a.dtype)), params_aval)),
+    )
     if cache_key in _COMPILED:
         return _COMPILED[cache_key], 0.0
     t0 = time.perf_counter()
@@ -130,7 +136,7 @@ def run_chunk(group: Group, c: int, exe, mesh, base_key) -> tuple[dict, float]:
     out = exe(*sharding.put_batch((key_data, params), mesh))
     host = sharding.to_host(out._asdict())
     seconds = time.perf_counter() - t0
-    return {k: v[:stop - start] for k, v in host.items()}, seconds
+    return {k: v[: stop - start] for k, v in host.items()}, seconds
 
 
 @dataclasses.dataclass
@@ -164,8 +170,13 @@ def _missing(p: Plan, store, plan_id: str) -> list[tuple]:
     hosts process 0's view is broadcast, so that every process runs the same
     sequence of sharded calls."""
     every = [(e, g, c) for e in p.experiments for g in e.groups for c in range(g.n_chunks)]
-    missing = np.asarray([store.load(g.chunk_name(c), plan_id, g.chunk_bounds(c)[1] - g.chunk_bounds(c)[0])
-                          is None for e, g, c in every], bool)
+    missing = np.asarray(
+        [
+            store.load(g.chunk_name(c), plan_id, g.chunk_bounds(c)[1] - g.chunk_bounds(c)[0]) is None
+            for e, g, c in every
+        ],
+        bool,
+    )
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils  # noqa: PLC0415
 
@@ -181,8 +192,14 @@ def progress_bar(total: int):
     return tqdm(total=total, unit="chunk", desc="sweep", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
 
 
-def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable = lambda *a: None,
-            writer: bool = True, stop: Callable[[], bool] = lambda: False):
+def execute(
+    p: Plan,
+    store=None,
+    progress: Callable | None = None,
+    log: Callable = lambda *a: None,
+    writer: bool = True,
+    stop: Callable[[], bool] = lambda: False,
+):
     """Computes every chunk of ``p`` that ``store`` lacks, then assembles.
 
     Args:
@@ -211,15 +228,18 @@ def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable
     # measures running only.
     pending = {id(g): g for _, g, _ in todo}
     for g, group in pending.items():
-        log(f"[{group.experiment}] compiling group {group.index} ({len(group.settings)} setting(s), "
-            f"{group.n_chunks} chunk(s) of {group.chunk_runs} runs on {mesh.size} device(s))")
+        log(
+            f"[{group.experiment}] compiling group {group.index} ({len(group.settings)} setting(s), "
+            f"{group.n_chunks} chunk(s) of {group.chunk_runs} runs on {mesh.size} device(s))"
+        )
         B = _exec_runs(group, mesh.size)
         exe, s = compile_group(group, mesh, B)
         exes[g] = exe
         compile_s[group.experiment] = compile_s.get(group.experiment, 0.0) + s
         memory[f"{group.experiment}-{group.index}"] = {
             "estimated_bytes_per_run": run_bytes(group.spec, group.params)["device"],
-            "compiled_bytes_per_run": _compiled_bytes(exe, B)}
+            "compiled_bytes_per_run": _compiled_bytes(exe, B),
+        }
     bar = progress(len(todo)) if progress and todo else None
     run_s = 0.0
     runs_done = 0
@@ -243,8 +263,13 @@ def execute(p: Plan, store=None, progress: Callable | None = None, log: Callable
     finally:
         if bar is not None:
             bar.close()
-    info = {"compile_s": sum(compile_s.values()), "run_s": run_s, "chunks_run": len(todo),
-            "chunks": p.n_chunks, "memory": memory}
+    info = {
+        "compile_s": sum(compile_s.values()),
+        "run_s": run_s,
+        "chunks_run": len(todo),
+        "chunks": p.n_chunks,
+        "memory": memory,
+    }
     if not writer:
         return [], info
     return [assemble(e, store, plan_id, compile_s.get(e.name, 0.0)) for e in p.experiments], info
@@ -267,7 +292,7 @@ def assemble(e: ExperimentPlan, store, plan_id: str, compile_s: float = 0.0) -> 
         keys = [k for k in parts[0] if not k.startswith("_")]
         flat = {k: np.concatenate([p[k] for p in parts]) for k in keys}
         for j, i in enumerate(g.settings):
-            per_setting[i] = {k: v[j * R:(j + 1) * R] for k, v in flat.items()}
+            per_setting[i] = {k: v[j * R : (j + 1) * R] for k, v in flat.items()}
     rows = [per_setting[i] for i in range(S)]  # every setting is in one group
     arrays = {}
     for k in rows[0]:
@@ -282,8 +307,9 @@ def assemble(e: ExperimentPlan, store, plan_id: str, compile_s: float = 0.0) -> 
         arrays.pop("trace_q", None)
         arrays.pop("trace_goal", None)
     run_steps = int(arrays["total_steps"].sum())
-    return ExperimentResult(cfg=e.cfg, overrides=e.overrides, arrays=arrays, compile_s=compile_s,
-                            run_s=run_s, run_steps=run_steps)
+    return ExperimentResult(
+        cfg=e.cfg, overrides=e.overrides, arrays=arrays, compile_s=compile_s, run_s=run_s, run_steps=run_steps
+    )
 
 
 def run_experiment(cfg: dict, trace_episodes=None, return_q: bool = False, **plan_kwargs) -> ExperimentResult:
@@ -302,4 +328,3 @@ def run_experiment(cfg: dict, trace_episodes=None, return_q: bool = False, **pla
     p = plan([cfg], return_q=return_q, trace_episodes=trace_episodes, **plan_kwargs)
     results, _ = execute(p)
     return results[0]
-

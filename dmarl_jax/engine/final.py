@@ -20,10 +20,19 @@ def experiments_meta(all_results: list[ExperimentResult], out: Path) -> list[dic
     rows = []
     for r in all_results:
         name = r.cfg["experiment"]["name"]
-        rows.append({"name": name, "robot": r.cfg["robot"]["name"], "settings": r.overrides,
-                     "restarts": r.cfg["experiment"]["restarts"], "episodes": r.cfg["experiment"]["episodes"],
-                     "config_sha256": files.sha256_hex((out / f"{name}.toml").read_bytes()),
-                     "compile_s": r.compile_s, "run_s": r.run_s, "run_steps": r.run_steps})
+        rows.append(
+            {
+                "name": name,
+                "robot": r.cfg["robot"]["name"],
+                "settings": r.overrides,
+                "restarts": r.cfg["experiment"]["restarts"],
+                "episodes": r.cfg["experiment"]["episodes"],
+                "config_sha256": files.sha256_hex((out / f"{name}.toml").read_bytes()),
+                "compile_s": r.compile_s,
+                "run_s": r.run_s,
+                "run_steps": r.run_steps,
+            }
+        )
     return rows
 
 
@@ -41,8 +50,7 @@ class Report:
     figures: Callable[[Path, ExperimentResult], list[Path]] | None = None
 
 
-def write_final(out: Path, all_results: list[ExperimentResult], meta: dict, report: Report,
-                log: Callable) -> dict:
+def write_final(out: Path, all_results: list[ExperimentResult], meta: dict, report: Report, log: Callable) -> dict:
     """Writes summary.csv, results.npz and the plots, then meta.json with
     ``"complete": true`` and the files' record last (a reader that sees it
     may trust every other file, and checks each against the record)."""
@@ -66,8 +74,15 @@ def write_final(out: Path, all_results: list[ExperimentResult], meta: dict, repo
     record, npz = store.final_record(text, arrays)
     files.atomic_write_text(out / "summary.csv", text)
     files.atomic_write_bytes(out / "results.npz", npz)
-    meta = dict(meta, version=store.META_VERSION, complete=True, plots=plots, plot_errors=plot_errors,
-                files=record, experiments=experiments_meta(all_results, out),
-                finished=dt.datetime.now().isoformat(timespec="seconds"))
+    meta = dict(
+        meta,
+        version=store.META_VERSION,
+        complete=True,
+        plots=plots,
+        plot_errors=plot_errors,
+        files=record,
+        experiments=experiments_meta(all_results, out),
+        finished=dt.datetime.now().isoformat(timespec="seconds"),
+    )
     files.atomic_write_text(out / "meta.json", files.json_text(meta))
     return meta

@@ -58,12 +58,27 @@ def manifest(p: Plan, texts: list[str], code: str | None = None) -> dict:
         "kind": "sweep",
         "plan_id": p.id,
         "code": code or code_fingerprint(),
-        "experiments": [{"name": e.name, "hash": e.hash, "config": f"{e.name}.toml", "text": text,
-                         "settings": len(e.configs), "restarts": e.cfg["experiment"]["restarts"],
-                         "groups": [{"group": g.index, "settings": len(g.settings), "runs": g.runs,
-                                     "chunk_runs": g.chunk_runs, "chunks": g.n_chunks}
-                                    for g in e.groups]}
-                        for e, text in zip(p.experiments, texts)],
+        "experiments": [
+            {
+                "name": e.name,
+                "hash": e.hash,
+                "config": f"{e.name}.toml",
+                "text": text,
+                "settings": len(e.configs),
+                "restarts": e.cfg["experiment"]["restarts"],
+                "groups": [
+                    {
+                        "group": g.index,
+                        "settings": len(g.settings),
+                        "runs": g.runs,
+                        "chunk_runs": g.chunk_runs,
+                        "chunks": g.n_chunks,
+                    }
+                    for g in e.groups
+                ],
+            }
+            for e, text in zip(p.experiments, texts)
+        ],
         "chunks": p.n_chunks,
         "estimate": p.estimate,
         "shard": shard_text(p.experiments[0].shard) if p.experiments else None,
@@ -98,6 +113,7 @@ def parse_shard(text: str | None) -> tuple | None:
 
 
 # -- what the library owns ------------------------------------------------------
+
 
 def config_file_text(i: int, n: int, name: str, text: str) -> str:
     """A config as saved in a results folder: :data:`CONFIG_HEADER`, then
@@ -144,13 +160,16 @@ def check_new(out: Path) -> None:
         return
     entries = sorted(out.iterdir())
     if any(f.name == "manifest.json" for f in entries):
-        raise FolderError(f"--out {out} holds a sweep: continue it with --resume {out}, or choose a new "
-                          f"or empty folder")
+        raise FolderError(
+            f"--out {out} holds a sweep: continue it with --resume {out}, or choose a new or empty folder"
+        )
     foreign = [f.name for f in entries if not _own_before_manifest(f)]
     if foreign:
-        raise FolderError(f"--out {out} holds files that dmarl_jax did not write ({foreign[0]!r}"
-                          f"{f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''}); it writes only into "
-                          f"a new or empty folder: choose another --out")
+        raise FolderError(
+            f"--out {out} holds files that dmarl_jax did not write ({foreign[0]!r}"
+            f"{f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''}); it writes only into "
+            f"a new or empty folder: choose another --out"
+        )
 
 
 def write_configs(out: Path, names: list[str], texts: list[str]) -> None:
@@ -175,6 +194,7 @@ def lock(out: Path) -> files.FolderLock:
 
 # -- resuming -----------------------------------------------------------------------
 
+
 def read_manifest(out: Path) -> dict:
     """The manifest of a folder to resume, checked.
 
@@ -189,15 +209,27 @@ def read_manifest(out: Path) -> dict:
         raise DamagedManifestError(str(err)) from None
     if m is None:
         if out.is_dir() and all(_own_before_manifest(f) for f in out.iterdir()):
-            raise FolderError(f"--resume {out}: the sweep there was stopped before it planned anything; start "
-                              f"it again with --out {out}")
-        raise FolderError(f"--resume {out}: no manifest.json there, so it is not a dmarl_jax results folder "
-                          f"(a sweep writes one with --out DIR)")
+            raise FolderError(
+                f"--resume {out}: the sweep there was stopped before it planned anything; start "
+                f"it again with --out {out}"
+            )
+        raise FolderError(
+            f"--resume {out}: no manifest.json there, so it is not a dmarl_jax results folder "
+            f"(a sweep writes one with --out DIR)"
+        )
     need = ("plan_id", "code", "shard") if m["kind"] == "sweep" else ("merged_from",)
     exps = m["experiments"]
-    if (m["kind"] not in ("sweep", "merge") or any(k not in m for k in need) or not isinstance(exps, list)
-            or not all(isinstance(e, dict) and {"name", "config", "text"} <= set(e)
-                       and (m["kind"] == "merge" or {"hash", "groups"} <= set(e)) for e in exps)):
+    if (
+        m["kind"] not in ("sweep", "merge")
+        or any(k not in m for k in need)
+        or not isinstance(exps, list)
+        or not all(
+            isinstance(e, dict)
+            and {"name", "config", "text"} <= set(e)
+            and (m["kind"] == "merge" or {"hash", "groups"} <= set(e))
+            for e in exps
+        )
+    ):
         raise DamagedManifestError(f"{out / 'manifest.json'} lacks entries the library writes")
     return m
 
@@ -236,8 +268,10 @@ def rebuild_sources(out: Path) -> tuple[list[str], dict]:
             found.setdefault(own[1], {})[own[0]] = str(f)
     n = max(found, key=lambda k: len(found[k]), default=0)
     if not n or sorted(found[n]) != list(range(1, n + 1)):
-        raise FolderError(f"--resume {out}: manifest.json is damaged and the configs saved beside it do not make "
-                          f"a whole sweep, so it cannot be rebuilt; start again with a new --out")
+        raise FolderError(
+            f"--resume {out}: manifest.json is damaged and the configs saved beside it do not make "
+            f"a whole sweep, so it cannot be rebuilt; start again with a new --out"
+        )
     try:
         meta = store.read_json(out / "meta.json") or {}
     except store.CorruptResultsError:
@@ -251,8 +285,10 @@ def stored_shard(m: dict, asked: tuple | None, out: Path) -> tuple | None:
     is refused)."""
     stored = parse_shard(m.get("shard"))
     if asked is not None and asked != stored:
-        raise FolderError(f"--resume {out}: the sweep runs shard {shard_text(stored) or 'all'}, not "
-                          f"{shard_text(asked)}; resume it without --shard")
+        raise FolderError(
+            f"--resume {out}: the sweep runs shard {shard_text(stored) or 'all'}, not "
+            f"{shard_text(asked)}; resume it without --shard"
+        )
     return stored
 
 
@@ -276,15 +312,19 @@ def check_resume(out: Path, p: Plan, m: dict, texts: list[str], force: bool = Fa
         raise FolderError(f"--resume {out}: the sweep ran experiments {want}; the configs given are {names}")
     for e, rec, text in zip(p.experiments, m["experiments"], texts):
         if e.hash != rec["hash"]:
-            raise FolderError(f"--resume {out}: experiment {e.name}'s config differs from the one the "
-                              f"sweep started with (first difference: {first_difference(rec['text'], text)}); "
-                              f"resume with the same config and --set, or start a new --out")
+            raise FolderError(
+                f"--resume {out}: experiment {e.name}'s config differs from the one the "
+                f"sweep started with (first difference: {first_difference(rec['text'], text)}); "
+                f"resume with the same config and --set, or start a new --out"
+            )
     if p.id != m["plan_id"]:
         raise FolderError(f"--resume {out}: the chunk plan differs from the stored one; start a new --out")
     if m.get("code") != code_fingerprint() and not force:
-        raise FolderError(f"--resume {out}: the code that computes the numbers (dmarl_jax's numeric "
-                          f"modules, or jax, jaxlib, numpy) changed since the sweep started, so its "
-                          f"chunks would mix two programs; start a new --out, or --force to resume anyway")
+        raise FolderError(
+            f"--resume {out}: the code that computes the numbers (dmarl_jax's numeric "
+            f"modules, or jax, jaxlib, numpy) changed since the sweep started, so its "
+            f"chunks would mix two programs; start a new --out, or --force to resume anyway"
+        )
 
 
 def first_difference(a: str, b: str) -> str:
@@ -296,6 +336,7 @@ def first_difference(a: str, b: str) -> str:
 
 
 # -- reading finished folders ---------------------------------------------------
+
 
 def load_experiments(folder) -> list[ExperimentResult]:
     """The experiments of a complete results folder (``python -m
@@ -316,8 +357,10 @@ def experiments_of(folder: Path, loaded: dict) -> list[ExperimentResult]:
     try:
         shard = parse_shard(meta.get("shard"))
     except FolderError:
-        raise store.CorruptResultsError(f"{folder / 'meta.json'} records the shard {meta.get('shard')!r}; repair "
-                                        f"the folder with {store.resume_hint(folder)}") from None
+        raise store.CorruptResultsError(
+            f"{folder / 'meta.json'} records the shard {meta.get('shard')!r}; repair "
+            f"the folder with {store.resume_hint(folder)}"
+        ) from None
     out = []
     for exp in meta["experiments"]:
         name = exp["name"]
@@ -328,22 +371,33 @@ def experiments_of(folder: Path, loaded: dict) -> list[ExperimentResult]:
             data = b""
         own = own_config(path)
         if own is None or files.sha256_hex(data) != exp.get("config_sha256"):
-            raise store.CorruptResultsError(f"{path} is missing or not the config the sweep saved; repair the "
-                                            f"folder with {store.resume_hint(folder)}")
+            raise store.CorruptResultsError(
+                f"{path} is missing or not the config the sweep saved; repair the "
+                f"folder with {store.resume_hint(folder)}"
+            )
         try:
             cfg = C.validate(tomllib.loads(own[2]), str(path))
         except tomllib.TOMLDecodeError as err:
-            raise store.CorruptResultsError(f"{path} is not valid TOML ({err}); repair the folder with "
-                                            f"{store.resume_hint(folder)}") from None
+            raise store.CorruptResultsError(
+                f"{path} is not valid TOML ({err}); repair the folder with {store.resume_hint(folder)}"
+            ) from None
         prefix = f"{name}."
-        arrays = {k[len(prefix):]: v for k, v in loaded["arrays"].items() if k.startswith(prefix)}
+        arrays = {k[len(prefix) :]: v for k, v in loaded["arrays"].items() if k.startswith(prefix)}
         overrides = shard_of(grids.expand(cfg), shard)
         if len(overrides) != len(exp.get("settings", ())):
-            raise store.CorruptResultsError(f"{folder / 'meta.json'} records {len(exp.get('settings', ()))} "
-                                            f"settings of {name}; its config has {len(overrides)}; repair the "
-                                            f"folder with {store.resume_hint(folder)}")
-        out.append(ExperimentResult(cfg=cfg, overrides=overrides, arrays=arrays,
-                                    compile_s=float(exp.get("compile_s", 0.0)),
-                                    run_s=float(exp.get("run_s", 0.0)),
-                                    run_steps=int(exp.get("run_steps", 0))))
+            raise store.CorruptResultsError(
+                f"{folder / 'meta.json'} records {len(exp.get('settings', ()))} "
+                f"settings of {name}; its config has {len(overrides)}; repair the "
+                f"folder with {store.resume_hint(folder)}"
+            )
+        out.append(
+            ExperimentResult(
+                cfg=cfg,
+                overrides=overrides,
+                arrays=arrays,
+                compile_s=float(exp.get("compile_s", 0.0)),
+                run_s=float(exp.get("run_s", 0.0)),
+                run_steps=int(exp.get("run_steps", 0)),
+            )
+        )
     return out

@@ -51,8 +51,10 @@ def _check_names(p: Path, label: str) -> None:
         n = len(os.fsencode(part))
         if n > name_max:
             short = part if len(part) <= 24 else part[:20] + "..."
-            raise PathError(f"{label}: cannot be written: the name {short!r} has {n} bytes, more than "
-                            f"the {name_max} its file system allows")
+            raise PathError(
+                f"{label}: cannot be written: the name {short!r} has {n} bytes, more than "
+                f"the {name_max} its file system allows"
+            )
         if found and os.path.isdir(cur / part):
             cur = cur / part
             name_max = _limit(cur, "PC_NAME_MAX", name_max)
@@ -60,8 +62,7 @@ def _check_names(p: Path, label: str) -> None:
             found = False
     n = len(os.fsencode(os.path.abspath(p)))
     if n >= path_max:
-        raise PathError(f"{label}: cannot be written: the path has {n} bytes, more than the "
-                        f"{path_max - 1} allowed")
+        raise PathError(f"{label}: cannot be written: the path has {n} bytes, more than the {path_max - 1} allowed")
 
 
 def _named(path, flag: str | None) -> tuple[str, str, Path]:

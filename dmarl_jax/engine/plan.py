@@ -81,6 +81,7 @@ def stack_params(param_list, restarts: int) -> Params:
 
 # -- settings and plans --------------------------------------------------------
 
+
 def shard_of(overrides: list, shard: tuple | None) -> list:
     """The settings of shard ``(k, n)``: every n-th one from the k-th (all
     of them for None). A run's numbers do not depend on the other settings,
@@ -91,8 +92,9 @@ def shard_of(overrides: list, shard: tuple | None) -> list:
     return [ov for i, ov in enumerate(overrides) if i % n == k]
 
 
-def setting_configs(cfg: dict, shard: tuple | None = None,
-                    report: Callable[[str], None] = lambda text: None) -> tuple[list[dict], list[dict]]:
+def setting_configs(
+    cfg: dict, shard: tuple | None = None, report: Callable[[str], None] = lambda text: None
+) -> tuple[list[dict], list[dict]]:
     """(overrides, configs) of every setting of a config's sweep (of one
     shard of it, see :func:`shard_of`); ``report`` hears how many are done."""
     overrides = shard_of(grids.expand(cfg), shard)
@@ -213,6 +215,7 @@ class Plan:
 
 # -- planning -----------------------------------------------------------------
 
+
 @dataclasses.dataclass(frozen=True)
 class PlanOptions:
     """How :func:`plan` plans; every field has a default.
@@ -304,22 +307,48 @@ def _plan_experiment(cfg: dict, o: PlanOptions, dev: _Devices) -> tuple[Experime
     tr = _trace_episodes(cfg, o.trace_episodes)
     R = cfg["experiment"]["restarts"]
     groups_of = static_groups(sweep, overrides, configs)
-    device_b = budget.device_budget(o.memory_gb if o.memory_gb is not None else sweep.get("memory_gb"),
-                                    dev.first, dev.n)
+    device_b = budget.device_budget(
+        o.memory_gb if o.memory_gb is not None else sweep.get("memory_gb"), dev.first, dev.n
+    )
     want = o.chunk_runs if o.chunk_runs is not None else sweep.get("chunk_runs", 0)
     groups, costs = [], []
     for gi, idx in enumerate(groups_of):
         spec = C.train_spec(configs[idx[0]], trace_episodes=tr, return_q=o.return_q)
         params = _stack_params((C.params(configs[i], host=True) for i in idx), len(idx), report)
         cost = budget.run_bytes(spec, params)
-        cr = budget.chunk_runs(len(idx) * R, cost["device"], device_b, dev.n, dev.platform, want=want,
-                               stored=(o.chunk_runs_of or {}).get(f"{name}-{gi}"), force=o.force)
+        cr = budget.chunk_runs(
+            len(idx) * R,
+            cost["device"],
+            device_b,
+            dev.n,
+            dev.platform,
+            want=want,
+            stored=(o.chunk_runs_of or {}).get(f"{name}-{gi}"),
+            force=o.force,
+        )
         costs.append({**cost, "chunk_device": budget.check_chunk(name, cr, cost, device_b, dev.n, o.force)})
-        groups.append(Group(experiment=name, index=gi, spec=spec, settings=idx, restarts=R, chunk_runs=cr,
-                            params=params,
-                            setting_ids=np.asarray([grids.setting_id(overrides[i]) for i in idx], np.uint32)))
-    e = ExperimentPlan(cfg=cfg, overrides=overrides, configs=configs, groups=groups, trace_episodes=tr,
-                       return_q=o.return_q, hash=config_hash(cfg, tr, o.return_q), shard=o.shard)
+        groups.append(
+            Group(
+                experiment=name,
+                index=gi,
+                spec=spec,
+                settings=idx,
+                restarts=R,
+                chunk_runs=cr,
+                params=params,
+                setting_ids=np.asarray([grids.setting_id(overrides[i]) for i in idx], np.uint32),
+            )
+        )
+    e = ExperimentPlan(
+        cfg=cfg,
+        overrides=overrides,
+        configs=configs,
+        groups=groups,
+        trace_episodes=tr,
+        return_q=o.return_q,
+        hash=config_hash(cfg, tr, o.return_q),
+        shard=o.shard,
+    )
     return e, costs
 
 
@@ -332,8 +361,10 @@ def _shard_settings(cfg: dict, shard: tuple | None, report: Callable) -> tuple[l
     overrides, configs = setting_configs(cfg, shard, report)
     if not overrides:
         assert shard is not None, "a validated sweep holds at least one setting; only a shard can hold none"
-        raise PlanError(f"{cfg['experiment']['name']}: shard {shard[0]}/{shard[1]} holds none of its "
-                        f"{grids.count(cfg)} settings; allowed: at most {grids.count(cfg)} shards")
+        raise PlanError(
+            f"{cfg['experiment']['name']}: shard {shard[0]}/{shard[1]} holds none of its "
+            f"{grids.count(cfg)} settings; allowed: at most {grids.count(cfg)} shards"
+        )
     return overrides, configs
 
 
@@ -360,8 +391,14 @@ def static_groups(sweep: dict, overrides: list[dict], configs: list[dict]) -> li
     return list(by_key.values())
 
 
-def _estimate(cfgs: list[dict], experiments: list[ExperimentPlan], costs: list[dict], o: PlanOptions,
-              dev: _Devices, host_free: float) -> dict:
+def _estimate(
+    cfgs: list[dict],
+    experiments: list[ExperimentPlan],
+    costs: list[dict],
+    o: PlanOptions,
+    dev: _Devices,
+    host_free: float,
+) -> dict:
     """A plan's cost estimate, once it passes the sweep-wide limits (the
     worst-case time, the results' host memory); ``costs``: each group's, in
     the groups' order.
@@ -379,6 +416,12 @@ def _estimate(cfgs: list[dict], experiments: list[ExperimentPlan], costs: list[d
     worst_h = budget.check_time(runs, worst_steps, dev.n, limit_h, o.force)
     budget.check_host(runs, host_bytes, host_free, o.force)
     chunk_device = max([0] + [c["chunk_device"] for c in costs])
-    return {"runs": runs, "worst_run_steps": int(worst_steps), "worst_hours": worst_h,
-            "host_result_bytes": int(host_bytes), "chunk_device_bytes": int(chunk_device),
-            "n_devices": dev.n, "platform": dev.platform}
+    return {
+        "runs": runs,
+        "worst_run_steps": int(worst_steps),
+        "worst_hours": worst_h,
+        "host_result_bytes": int(host_bytes),
+        "chunk_device_bytes": int(chunk_device),
+        "n_devices": dev.n,
+        "platform": dev.platform,
+    }

@@ -120,8 +120,9 @@ def load_configs(paths, sets, log: Callable = lambda *a: None) -> list[tuple[dic
     return out
 
 
-def prepare(opts: Options, n_devices_here: int, platform: str, writer: bool = True,
-            log: Callable = lambda *a: None) -> Prepared | MergeRepair:
+def prepare(
+    opts: Options, n_devices_here: int, platform: str, writer: bool = True, log: Callable = lambda *a: None
+) -> Prepared | MergeRepair:
     """Reads and checks everything a sweep needs, writing nothing (except
     restoring a resumed folder's saved configs from its manifest); only the
     process that writes (``writer``) checks that a new ``--out`` is free.
@@ -130,8 +131,10 @@ def prepare(opts: Options, n_devices_here: int, platform: str, writer: bool = Tr
       config.ConfigError, plan.PlanError, folder.FolderError.
     """
     if opts.devices is not None and opts.devices > n_devices_here:
-        raise FolderError(f"--devices {opts.devices}: only {n_devices_here} device(s) here ({platform}); "
-                          f"allowed: 1 to {n_devices_here}")
+        raise FolderError(
+            f"--devices {opts.devices}: only {n_devices_here} device(s) here ({platform}); "
+            f"allowed: 1 to {n_devices_here}"
+        )
     shard = folder.parse_shard(opts.shard)
     manifest: dict | None = None
     paths: list | None = None
@@ -147,14 +150,18 @@ def prepare(opts: Options, n_devices_here: int, platform: str, writer: bool = Tr
             rebuilt = True
         if manifest is not None and manifest["kind"] == "merge":
             if opts.configs or opts.sets or opts.shard:
-                raise FolderError(f"--resume {out}: a merged folder is repaired from its shards; give no "
-                                  f"--config, --set or --shard")
+                raise FolderError(
+                    f"--resume {out}: a merged folder is repaired from its shards; give no --config, --set or --shard"
+                )
             return MergeRepair(out=out, shards=manifest["merged_from"])
         if manifest is not None:
             shard = folder.stored_shard(manifest, shard, out)
             if not opts.configs:
-                paths = (folder.resume_config_paths(out, manifest, log) if writer
-                         else [str(out / e["config"]) for e in manifest["experiments"]])
+                paths = (
+                    folder.resume_config_paths(out, manifest, log)
+                    if writer
+                    else [str(out / e["config"]) for e in manifest["experiments"]]
+                )
         else:
             shard = folder.stored_shard({"shard": recorded.get("shard")}, shard, out)
     else:
@@ -164,14 +171,26 @@ def prepare(opts: Options, n_devices_here: int, platform: str, writer: bool = Tr
     if not opts.resume and writer:
         folder.check_new(out)
     chunk_runs_of = folder.stored_chunk_runs(manifest) if manifest else recorded.get("chunk_runs")
-    p = plan_mod.plan([c for c, _ in loaded], plan_mod.PlanOptions(
-        n_devices=opts.devices, chunk_runs=opts.chunk_runs, memory_gb=opts.memory_gb, max_hours=opts.max_hours,
-        force=opts.force or bool(opts.resume), chunk_runs_of=chunk_runs_of, shard=shard, progress=log))
+    p = plan_mod.plan(
+        [c for c, _ in loaded],
+        plan_mod.PlanOptions(
+            n_devices=opts.devices,
+            chunk_runs=opts.chunk_runs,
+            memory_gb=opts.memory_gb,
+            max_hours=opts.max_hours,
+            force=opts.force or bool(opts.resume),
+            chunk_runs_of=chunk_runs_of,
+            shard=shard,
+            progress=log,
+        ),
+    )
     texts = [text for _, text in loaded]
     if rebuilt:
         if recorded.get("plan_id") not in (None, p.id):
-            log(f"{out}: the rebuilt plan differs from the one meta.json recorded; chunks of the old plan are "
-                f"computed again")
+            log(
+                f"{out}: the rebuilt plan differs from the one meta.json recorded; chunks of the old plan are "
+                f"computed again"
+            )
         manifest = folder.manifest(p, texts, code=recorded.get("code"))
     if manifest is not None:
         folder.check_resume(out, p, manifest, texts, force=opts.force)
@@ -228,15 +247,20 @@ def environment_of(p: plan_mod.Plan) -> dict:
     """meta.json's ``environment``: versions, the devices ``p`` runs on,
     the processes and XLA_FLAGS."""
     env = store.environment_info()
-    env["devices_used"] = [str(d) for d in jax.devices()[:p.n_devices]]
+    env["devices_used"] = [str(d) for d in jax.devices()[: p.n_devices]]
     env["process_count"] = jax.process_count()
     env["xla_flags"] = os.environ.get("XLA_FLAGS", "")
     return env
 
 
-def run(prep: Prepared, command: list, report: final.Report, progress: Callable | None = None,
-        log: Callable = lambda *a: None, stop: Callable[[], bool] = lambda: False
-        ) -> tuple[list[ExperimentResult], bool]:
+def run(
+    prep: Prepared,
+    command: list,
+    report: final.Report,
+    progress: Callable | None = None,
+    log: Callable = lambda *a: None,
+    stop: Callable[[], bool] = lambda: False,
+) -> tuple[list[ExperimentResult], bool]:
     """Process 0's part of a sweep: the folder's files around the chunks it
     computes (with the other processes, if any).
 
@@ -258,8 +282,7 @@ def run(prep: Prepared, command: list, report: final.Report, progress: Callable 
     meta: dict = {}
     try:
         if manifest is None and (out / "manifest.json").exists():  # another sweep got there first
-            raise FolderError(f"--out {out}: another sweep started in this folder; continue it with "
-                              f"--resume {out}")
+            raise FolderError(f"--out {out}: another sweep started in this folder; continue it with --resume {out}")
         files.clean_temporaries(out)
         chunks.compact()  # whole lines only, before this session appends
         old_meta = _old_meta(out, log) if manifest is not None else {}
@@ -273,9 +296,11 @@ def run(prep: Prepared, command: list, report: final.Report, progress: Callable 
         if not complete:
             meta = _start(prep, old_meta, command, environment)
         for e in p.experiments:
-            log(f"[{e.name}] {e.cfg['robot']['name']}: {len(e.configs)} setting(s) x "
+            log(
+                f"[{e.name}] {e.cfg['robot']['name']}: {len(e.configs)} setting(s) x "
                 f"{e.cfg['experiment']['restarts']} restarts x {e.cfg['experiment']['episodes']} episodes, "
-                f"{sum(g.n_chunks for g in e.groups)} chunk(s) in {len(e.groups)} compiled group(s)")
+                f"{sum(g.n_chunks for g in e.groups)} chunk(s) in {len(e.groups)} compiled group(s)"
+            )
         # One call on every path: on several hosts each process makes the same sharded calls.
         all_results, info = execute.execute(p, chunks, progress=progress, log=log, stop=stop)
         for name, reason in chunks.rejected:
@@ -285,15 +310,18 @@ def run(prep: Prepared, command: list, report: final.Report, progress: Callable 
         if complete:  # a chunk did not verify: the final files are written again from the chunks
             meta = _start(prep, old_meta, command, environment)
         for res in all_results:
-            log(f"[{res.cfg['experiment']['name']}] compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, "
-                f"{res.run_steps / max(res.run_s, 1e-9):.3g} run-steps/s")
+            log(
+                f"[{res.cfg['experiment']['name']}] compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, "
+                f"{res.run_steps / max(res.run_s, 1e-9):.3g} run-steps/s"
+            )
         sessions = meta["sessions"]
         sessions[-1].update(state="finished", wall_s=time.perf_counter() - t0, **info)
         meta.update(
             wall_s=sum(s.get("wall_s", 0.0) for s in sessions),
             compile_s=sum(s.get("compile_s", 0.0) for s in sessions),
             run_s=sum(r.run_s for r in all_results),
-            resumed=len(sessions) - 1)
+            resumed=len(sessions) - 1,
+        )
         if stop():
             raise KeyboardInterrupt
         final.write_final(out, all_results, meta, report, log)
@@ -320,8 +348,11 @@ def write_failure(err: OSError, out: Path) -> str:
     """The message of a file that :func:`run` could not write in ``out``,
     and how to finish the sweep."""
     saved = (out / "manifest.json").exists()
-    then = (f"the chunks already saved are whole: once that is mended, finish with "
-            f"python -m dmarl_jax.sweep --resume {out}" if saved else "nothing was saved")
+    then = (
+        f"the chunks already saved are whole: once that is mended, finish with python -m dmarl_jax.sweep --resume {out}"
+        if saved
+        else "nothing was saved"
+    )
     return f"cannot write {err.filename or out}: {err.strerror or err}; {then}"
 
 
@@ -347,10 +378,19 @@ def _start(prep: Prepared, old_meta: dict, command: list, environment: dict) -> 
         files.atomic_write_text(out / "manifest.json", _dump(m))
     # Recorded now, so that a session that is killed still shows up.
     sessions = [*old_meta.get("sessions", []), {"started": started, "state": "running", "command": command}]
-    meta = {"version": store.META_VERSION, "complete": False, "command": command,
-            "started": old_meta.get("started", started), "plan_id": p.id, "chunks": p.n_chunks,
-            "code": m["code"], "chunk_runs": {f"{g.experiment}-{g.index}": g.chunk_runs for g in p.groups},
-            "shard": folder.shard_text(p.experiments[0].shard), "estimate": p.estimate,
-            "environment": environment, "sessions": sessions}
+    meta = {
+        "version": store.META_VERSION,
+        "complete": False,
+        "command": command,
+        "started": old_meta.get("started", started),
+        "plan_id": p.id,
+        "chunks": p.n_chunks,
+        "code": m["code"],
+        "chunk_runs": {f"{g.experiment}-{g.index}": g.chunk_runs for g in p.groups},
+        "shard": folder.shard_text(p.experiments[0].shard),
+        "estimate": p.estimate,
+        "environment": environment,
+        "sessions": sessions,
+    }
     files.atomic_write_text(out / "meta.json", _dump(meta))
     return meta

@@ -58,8 +58,11 @@ class DistributedError(ValueError):
 
 
 #: The environment variables a plain-hosts start reads where a flag is not given.
-DISTRIBUTED_ENV = {"coordinator": "JAX_COORDINATOR_ADDRESS", "num_processes": "JAX_NUM_PROCESSES",
-                   "process_id": "JAX_PROCESS_ID"}
+DISTRIBUTED_ENV = {
+    "coordinator": "JAX_COORDINATOR_ADDRESS",
+    "num_processes": "JAX_NUM_PROCESSES",
+    "process_id": "JAX_PROCESS_ID",
+}
 #: Seconds after which a process that sends no heartbeat is taken as dead and
 #: the run stops (jax.distributed.initialize's heartbeat_timeout_seconds),
 #: and for which the first connection to the coordinator is retried.
@@ -85,17 +88,21 @@ def distributed_settings(coordinator=None, num_processes=None, process_id=None, 
     missing = [k for k in DISTRIBUTED_ENV if k not in got]
     if missing:
         names = ", ".join(f"--{k.replace('_', '-')} (or {DISTRIBUTED_ENV[k]})" for k in missing)
-        raise DistributedError(f"--distributed: {names} missing; give all three of --coordinator HOST:PORT, "
-                               f"--num-processes N and --process-id I (or their variables), or none to let JAX "
-                               f"detect the cluster")
+        raise DistributedError(
+            f"--distributed: {names} missing; give all three of --coordinator HOST:PORT, "
+            f"--num-processes N and --process-id I (or their variables), or none to let JAX "
+            f"detect the cluster"
+        )
     host, _, port = str(got["coordinator"]).rpartition(":")
     if not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise DistributedError(f"--distributed: the coordinator must be HOST:PORT, got {got['coordinator']!r}")
     try:
         n, i = int(got["num_processes"]), int(got["process_id"])
     except (TypeError, ValueError):
-        raise DistributedError(f"--distributed: the process count and id must be integers, got "
-                               f"{got['num_processes']!r} and {got['process_id']!r}") from None
+        raise DistributedError(
+            f"--distributed: the process count and id must be integers, got "
+            f"{got['num_processes']!r} and {got['process_id']!r}"
+        ) from None
     if n < 1 or not 0 <= i < n:
         raise DistributedError(f"--distributed: process id {i} is not one of the {n} processes (0 to {n - 1})")
     return {"coordinator_address": f"{host}:{port}", "num_processes": n, "process_id": i}
@@ -118,8 +125,9 @@ def initialize_distributed(settings: dict, timeout_s: int = DEFAULT_TIMEOUT_S) -
 
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     try:
-        jax.distributed.initialize(**settings, initialization_timeout=int(timeout_s),
-                                   heartbeat_timeout_seconds=int(timeout_s))
+        jax.distributed.initialize(
+            **settings, initialization_timeout=int(timeout_s), heartbeat_timeout_seconds=int(timeout_s)
+        )
     except (RuntimeError, ValueError) as err:
         text = " ".join(str(err).split())[:300]
         raise DistributedError(f"--distributed: jax.distributed.initialize failed: {text}") from None

@@ -50,8 +50,15 @@ def _git(folder: Path, *args: str) -> str | None:
     env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
     env["GIT_OPTIONAL_LOCKS"] = "0"
     try:
-        out = subprocess.run(["git", "-C", str(folder), *args], capture_output=True, text=True, timeout=10,
-                             check=False, env=env, stdin=subprocess.DEVNULL)
+        out = subprocess.run(
+            ["git", "-C", str(folder), *args],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+            env=env,
+            stdin=subprocess.DEVNULL,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout.strip() if out.returncode == 0 else None
@@ -92,6 +99,7 @@ def environment_info() -> dict:
     """Versions and devices, for meta.json."""
     import jax  # noqa: PLC0415 (a results folder can be read without JAX)
     import jaxlib  # noqa: PLC0415
+
     return {
         "dmarl_jax": dmarl_jax.__version__,
         "python": sys.version.split()[0],
@@ -146,18 +154,21 @@ def read_json(path, required: tuple = (), version: int | None = None, hint: str 
     except ValueError as err:
         raise CorruptResultsError(f"{path} is unreadable ({type(err).__name__}: truncated or damaged){hint}") from None
     if not isinstance(value, dict):
-        raise CorruptResultsError(f"{path} holds a JSON {type(value).__name__}, not the object the library "
-                                  f"writes{hint}")
+        raise CorruptResultsError(
+            f"{path} holds a JSON {type(value).__name__}, not the object the library writes{hint}"
+        )
     sealed = value.pop("sha256", None)
     if sealed != files.seal(value):
-        raise CorruptResultsError(f"{path} is not the file the library wrote (its sha256 does not match its "
-                                  f"content: edited or damaged){hint}")
+        raise CorruptResultsError(
+            f"{path} is not the file the library wrote (its sha256 does not match its content: edited or damaged){hint}"
+        )
     missing = [k for k in required if k not in value]
     if missing:
         raise CorruptResultsError(f"{path} lacks the key {missing[0]!r}{hint}")
     if version is not None and value.get("version") != version:
-        raise CorruptResultsError(f"{path} has version {value.get('version')!r}; this dmarl_jax reads "
-                                  f"version {version}{hint}")
+        raise CorruptResultsError(
+            f"{path} has version {value.get('version')!r}; this dmarl_jax reads version {version}{hint}"
+        )
     return value
 
 
@@ -167,8 +178,12 @@ def read_meta(folder) -> dict | None:
     Raises:
       CorruptResultsError: it is there but damaged.
     """
-    return read_json(Path(folder) / "meta.json", ("version", "complete"), META_VERSION,
-                     f"; repair the folder with {resume_hint(folder)}")
+    return read_json(
+        Path(folder) / "meta.json",
+        ("version", "complete"),
+        META_VERSION,
+        f"; repair the folder with {resume_hint(folder)}",
+    )
 
 
 def is_complete(folder) -> bool:
@@ -188,9 +203,10 @@ def final_record(summary_text: str, arrays: dict) -> tuple[dict, bytes]:
     header, *body = list(csv.reader(io.StringIO(summary_text))) or [[]]
     record = {
         "summary.csv": {"sha256": files.sha256_hex(summary_text.encode()), "rows": len(body), "columns": header},
-        "results.npz": {"sha256": files.sha256_hex(data),
-                        "arrays": {k: {"shape": list(np.shape(v)), "dtype": str(np.asarray(v).dtype)}
-                                   for k, v in arrays.items()}},
+        "results.npz": {
+            "sha256": files.sha256_hex(data),
+            "arrays": {k: {"shape": list(np.shape(v)), "dtype": str(np.asarray(v).dtype)} for k, v in arrays.items()},
+        },
     }
     return record, data
 
@@ -226,14 +242,16 @@ def load(folder, allow_incomplete: bool = False) -> dict:
         if not allow_incomplete:
             raise IncompleteResultsError(
                 f"{folder} is not a complete results folder (the sweep is running or was interrupted); "
-                f"finish it with: {resume_hint(folder)}")
+                f"finish it with: {resume_hint(folder)}"
+            )
         return {"summary": [], "arrays": {}, "meta": {**(meta or {}), "complete": False}}
     return {**read_final(folder, meta), "meta": meta}
 
 
 def _damaged(path: Path, what: str, folder: Path) -> CorruptResultsError:
-    return CorruptResultsError(f"{path} {what}; rewrite it with {resume_hint(folder)}, which also recomputes "
-                               f"any chunk that does not verify")
+    return CorruptResultsError(
+        f"{path} {what}; rewrite it with {resume_hint(folder)}, which also recomputes any chunk that does not verify"
+    )
 
 
 def read_final(folder: Path, meta: dict) -> dict:
@@ -242,8 +260,10 @@ def read_final(folder: Path, meta: dict) -> dict:
     restarts."""
     record, experiments = meta.get("files"), meta.get("experiments")
     if not isinstance(record, dict) or not isinstance(experiments, list):
-        raise CorruptResultsError(f"{folder / 'meta.json'} says complete but records no files or experiments; "
-                                  f"repair the folder with {resume_hint(folder)}")
+        raise CorruptResultsError(
+            f"{folder / 'meta.json'} says complete but records no files or experiments; "
+            f"repair the folder with {resume_hint(folder)}"
+        )
     arrays = _read_npz_checked(folder, record.get("results.npz") or {}, experiments)
     rows = _read_csv_checked(folder, record.get("summary.csv") or {}, experiments)
     return {"summary": rows, "arrays": arrays}
@@ -257,8 +277,12 @@ def _read_verified(path: Path, rec: dict, folder: Path) -> bytes:
     except OSError as err:
         raise _damaged(path, f"is unreadable ({err.strerror or err})", folder) from None
     if files.sha256_hex(data) != rec.get("sha256"):
-        raise _damaged(path, "is not the file the sweep wrote (its sha256 differs from meta.json's record: "
-                             "truncated, edited or replaced)", folder)
+        raise _damaged(
+            path,
+            "is not the file the sweep wrote (its sha256 differs from meta.json's record: "
+            "truncated, edited or replaced)",
+            folder,
+        )
     return data
 
 
@@ -273,16 +297,19 @@ def _read_npz_checked(folder: Path, rec: dict, experiments: list) -> dict:
     want = rec.get("arrays") or {}
     if set(arrays) != set(want):
         extra, lack = sorted(set(arrays) - set(want)), sorted(set(want) - set(arrays))
-        raise _damaged(path, f"holds other arrays than recorded (missing {lack[:3]}, unexpected {extra[:3]})",
-                       folder)
+        raise _damaged(path, f"holds other arrays than recorded (missing {lack[:3]}, unexpected {extra[:3]})", folder)
     shape_of = {e.get("name"): (len(e.get("settings", [])), e.get("restarts")) for e in experiments}
     for k, v in arrays.items():
         w = want[k]
         name = max((n for n in shape_of if isinstance(n, str) and k.startswith(f"{n}.")), key=len, default=None)
         if list(v.shape) != w.get("shape") or str(v.dtype) != w.get("dtype") or v.shape[:2] != shape_of.get(name):
-            raise _damaged(path, f"array {k!r} has shape {v.shape} and dtype {v.dtype}; the sweep wrote "
-                                 f"{tuple(w.get('shape', ()))} {w.get('dtype')} (settings x restarts "
-                                 f"{shape_of.get(name)})", folder)
+            raise _damaged(
+                path,
+                f"array {k!r} has shape {v.shape} and dtype {v.dtype}; the sweep wrote "
+                f"{tuple(w.get('shape', ()))} {w.get('dtype')} (settings x restarts "
+                f"{shape_of.get(name)})",
+                folder,
+            )
     return arrays
 
 
@@ -297,8 +324,12 @@ def _read_csv_checked(folder: Path, rec: dict, experiments: list) -> list[dict]:
         raise _damaged(path, f"is unreadable ({type(err).__name__})", folder) from None
     n_rows = sum(len(e.get("settings", [])) for e in experiments)
     if header != rec.get("columns") or len(body) != n_rows or any(len(r) != len(header) for r in body):
-        raise _damaged(path, f"has {len(body)} rows of {len(header)} columns; the sweep wrote {n_rows} rows "
-                             f"(one per setting) of {len(rec.get('columns') or [])}", folder)
+        raise _damaged(
+            path,
+            f"has {len(body)} rows of {len(header)} columns; the sweep wrote {n_rows} rows "
+            f"(one per setting) of {len(rec.get('columns') or [])}",
+            folder,
+        )
     return [{k: _parse(v) for k, v in zip(header, r)} for r in body]
 
 
@@ -312,6 +343,7 @@ def _parse(v: str):
 
 
 # -- the sweep's working files -------------------------------------------------
+
 
 class FolderStore:
     """Chunk results as ``<folder>/chunks/<name>.npz``, each tagged with the
@@ -391,5 +423,3 @@ class FolderStore:
             f.flush()
             os.fsync(f.fileno())
         self.sums()[self.path(name).name] = digest
-
-

@@ -79,8 +79,9 @@ def register_envs() -> list[str]:
         id_ = env_id(name)
         if id_ in registry:
             continue
-        gymnasium.register(id=id_, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT,
-                           kwargs={"name_or_path": name})
+        gymnasium.register(
+            id=id_, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT, kwargs={"name_or_path": name}
+        )
         added.append(id_)
     return added
 
@@ -101,12 +102,18 @@ def gymnasium_space(space) -> gym_spaces.Space:
     raise TypeError(f"no Gymnasium space for {space!r}")
 
 
-def _build(name_or_path, gymnax_env: ReachEnv | None, env_params: EnvParams | None,
-           max_episode_steps: int | None, overrides: dict) -> tuple[ReachEnv, EnvParams]:
+def _build(
+    name_or_path,
+    gymnax_env: ReachEnv | None,
+    env_params: EnvParams | None,
+    max_episode_steps: int | None,
+    overrides: dict,
+) -> tuple[ReachEnv, EnvParams]:
     if gymnax_env is not None:
         if name_or_path is not None or overrides or max_episode_steps is not None:
-            raise ValueError("give either a config (name_or_path with overrides) or gymnax_env and env_params, "
-                             "not both")
+            raise ValueError(
+                "give either a config (name_or_path with overrides) or gymnax_env and env_params, not both"
+            )
         return gymnax_env, (gymnax_env.default_params if env_params is None else env_params)
     if name_or_path is None:
         raise ValueError("give a config's name or TOML path, or gymnax_env (and env_params)")
@@ -117,7 +124,7 @@ def _build(name_or_path, gymnax_env: ReachEnv | None, env_params: EnvParams | No
 
 def _seed_words(rng: np.random.Generator) -> np.ndarray:
     """[2] uint32 words of an episode chain's base key."""
-    return rng.integers(0, 2 ** 32, size=2, dtype=np.uint32)
+    return rng.integers(0, 2**32, size=2, dtype=np.uint32)
 
 
 def _episode_key(words: jnp.ndarray, k: jnp.ndarray) -> jax.Array:
@@ -173,7 +180,8 @@ def _compile(env: ReachEnv) -> _Programs:
     def vstep(words, k, states, actions, params):
         keys = jax.vmap(_episode_key)(words, k + 1)
         obs, new, reward, terminated, truncated, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-            keys, states, actions, params)
+            keys, states, actions, params
+        )
         _, now = jax.vmap(describe, in_axes=(0, None))(new, params)
         final = {"distance": info["distance"], "pos": info["pos"], "is_success": terminated}
         k = k + (terminated | truncated).astype(k.dtype)
@@ -191,8 +199,11 @@ def _check_actions(actions, shape: tuple, n_actions: int) -> np.ndarray:
 
 
 def _host_info(info: dict) -> dict:
-    return {"distance": float(info["distance"]), "pos": np.array(info["pos"], np.float32),
-            "is_success": bool(info["is_success"])}
+    return {
+        "distance": float(info["distance"]),
+        "pos": np.array(info["pos"], np.float32),
+        "is_success": bool(info["is_success"]),
+    }
 
 
 def _goal_option(options: dict | None, shape: tuple):
@@ -234,12 +245,18 @@ class ReachGymEnv(gymnasium.Env):
     # gives each instance its own copy).
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, name_or_path=None, *, gymnax_env: ReachEnv | None = None,
-                 env_params: EnvParams | None = None, render_mode: str | None = None,
-                 max_episode_steps: int | None = None, **overrides):
+    def __init__(
+        self,
+        name_or_path=None,
+        *,
+        gymnax_env: ReachEnv | None = None,
+        env_params: EnvParams | None = None,
+        render_mode: str | None = None,
+        max_episode_steps: int | None = None,
+        **overrides,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
-                             f"got {render_mode!r}")
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.gymnax_env, self.env_params = _build(name_or_path, gymnax_env, env_params, max_episode_steps, overrides)
         self.metadata = dict(type(self).metadata)  # an instance's own: SyncVectorEnv writes into it
         self.render_mode = render_mode
@@ -270,8 +287,9 @@ class ReachGymEnv(gymnasium.Env):
             self._episode += 1
         last = None if fresh or self.gymnax_env.spec.start != "continue" else self._state
         goal = _goal_option(options, (3,))
-        state, obs, info = self._programs.reset(jnp.asarray(self._words), jnp.int32(self._episode),
-                                                self.env_params, goal, last, jnp.bool_(False))
+        state, obs, info = self._programs.reset(
+            jnp.asarray(self._words), jnp.int32(self._episode), self.env_params, goal, last, jnp.bool_(False)
+        )
         self._state = state
         obs, info = jax.device_get((obs, info))
         return np.array(obs), _host_info(info)
@@ -280,8 +298,9 @@ class ReachGymEnv(gymnasium.Env):
         if self._state is None:
             raise RuntimeError("call reset before step")
         a = _check_actions(action, self.action_space.shape, self.gymnax_env.spec.n_actions)
-        new, obs, reward, terminated, truncated, info = self._programs.step(self._state, jnp.asarray(a),
-                                                                            self.env_params)
+        new, obs, reward, terminated, truncated, info = self._programs.step(
+            self._state, jnp.asarray(a), self.env_params
+        )
         self._state = new
         obs, reward, terminated, truncated, info = jax.device_get((obs, reward, terminated, truncated, info))
         return np.array(obs), float(reward), bool(terminated), bool(truncated), _host_info(info)
@@ -291,8 +310,13 @@ class ReachGymEnv(gymnasium.Env):
             return None
         if self._state is None:
             raise RuntimeError("call reset before render")
-        return render.arm_image(self.env_params.robot, np.asarray(self._state.q), np.asarray(self._state.goal),
-                     float(self.env_params.tolerance), self.gymnax_env.name)
+        return render.arm_image(
+            self.env_params.robot,
+            np.asarray(self._state.q),
+            np.asarray(self._state.goal),
+            float(self.env_params.tolerance),
+            self.gymnax_env.name,
+        )
 
 
 class ReachVectorEnv(VectorEnv):
@@ -329,9 +353,17 @@ class ReachVectorEnv(VectorEnv):
     # An instance attribute, as VectorEnv declares it; __init__ gives each instance its own copy.
     metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, name_or_path=None, num_envs: int = 1, *, gymnax_env: ReachEnv | None = None,
-                 env_params: EnvParams | None = None, max_episode_steps: int | None = None,
-                 render_mode: str | None = None, **overrides):
+    def __init__(
+        self,
+        name_or_path=None,
+        num_envs: int = 1,
+        *,
+        gymnax_env: ReachEnv | None = None,
+        env_params: EnvParams | None = None,
+        max_episode_steps: int | None = None,
+        render_mode: str | None = None,
+        **overrides,
+    ):
         if render_mode is not None:
             raise ValueError(f"ReachVectorEnv does not render, got render_mode={render_mode!r}")
         if int(num_envs) < 1:
@@ -381,8 +413,9 @@ class ReachVectorEnv(VectorEnv):
         episode = jnp.where(jnp.asarray(fresh), 0, previous)
         goal = _goal_option(options, (B, 3))
         last = self._states if self.gymnax_env.spec.start == "continue" else None
-        states, obs, info = self._programs.vreset(jnp.asarray(self._words), episode, self.env_params, goal,
-                                                  last, jnp.asarray(fresh))
+        states, obs, info = self._programs.vreset(
+            jnp.asarray(self._words), episode, self.env_params, goal, last, jnp.asarray(fresh)
+        )
         self._states, self._episode = states, episode
         obs, info = jax.device_get((obs, info))
         return np.array(obs), self._infos(info)
@@ -391,8 +424,9 @@ class ReachVectorEnv(VectorEnv):
         if self._states is None:
             raise RuntimeError("call reset before step")
         a = _check_actions(actions, self.action_space.shape, self.gymnax_env.spec.n_actions)
-        out = self._programs.vstep(jnp.asarray(self._words), self._episode, self._states, jnp.asarray(a),
-                                   self.env_params)
+        out = self._programs.vstep(
+            jnp.asarray(self._words), self._episode, self._states, jnp.asarray(a), self.env_params
+        )
         self._states, self._episode = out[0], out[1]
         obs, reward, terminated, truncated, now, final_obs, final = jax.device_get(out[2:])
         terminated, truncated = np.array(terminated, bool), np.array(truncated, bool)
@@ -410,9 +444,11 @@ class ReachVectorEnv(VectorEnv):
         """Gymnasium's batched info: each key's [B] array with its ``_key``
         mask; lanes outside ``mask`` zeroed (as in ``final_info``)."""
         mask = np.ones(self.num_envs, bool) if mask is None else mask
-        arrays: dict[str, np.ndarray] = {"distance": np.asarray(info["distance"], np.float64),
-                  "pos": np.asarray(info["pos"], np.float32),
-                  "is_success": np.asarray(info["is_success"], bool)}
+        arrays: dict[str, np.ndarray] = {
+            "distance": np.asarray(info["distance"], np.float64),
+            "pos": np.asarray(info["pos"], np.float32),
+            "is_success": np.asarray(info["is_success"], bool),
+        }
         out = {}
         for key, value in arrays.items():
             keep = mask.reshape(mask.shape + (1,) * (value.ndim - 1))

@@ -26,8 +26,10 @@ def config_of(name_or_path, **overrides) -> dict:
         elif isinstance(value, dict):
             flat.update({f"{key}.{k}": v for k, v in value.items()})
         else:
-            raise C.ConfigError(f"make: override {key}={value!r} is neither a section given as a dict "
-                                f"(env={{'tolerance': 0.5}}) nor a dotted key (**{{'env.tolerance': 0.5}})")
+            raise C.ConfigError(
+                f"make: override {key}={value!r} is neither a section given as a dict "
+                f"(env={{'tolerance': 0.5}}) nor a dotted key (**{{'env.tolerance': 0.5}})"
+            )
     return C.with_overrides(cfg, flat, source="make") if flat else cfg
 
 

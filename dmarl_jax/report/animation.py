@@ -20,8 +20,18 @@ from dmarl_jax.core.robots import Robot
 from dmarl_jax.report.arms import arm_points, is_planar, scale, valid_rows
 
 
-def animate_arm(robot: Robot, paths, goals, out_path, *, tolerance: float | None = None,
-                max_frames: int = 120, fps: int = 15, title: str | None = None, dpi: int = 60) -> Path:
+def animate_arm(
+    robot: Robot,
+    paths,
+    goals,
+    out_path,
+    *,
+    tolerance: float | None = None,
+    max_frames: int = 120,
+    fps: int = 15,
+    title: str | None = None,
+    dpi: int = 60,
+) -> Path:
     """Writes a GIF of the arm following consecutive goals (Pillow writer).
 
     Args:
@@ -70,9 +80,9 @@ def animate_arm(robot: Robot, paths, goals, out_path, *, tolerance: float | None
     if title:
         ax.set_title(title, fontsize=9)
     proj = (lambda a: (a[:, 0], a[:, 1])) if planar else (lambda a: (a[:, 0], a[:, 1], a[:, 2]))
-    arm, = ax.plot(*proj(pts_all[0]), "-o", color="black", lw=3, ms=4)
-    trail, = ax.plot(*proj(ee_all[:1]), "-", color="tab:blue", lw=1)
-    goal_mark, = ax.plot(*proj(goals[:1]), "*", color="tab:red", ms=14, mec="black")
+    (arm,) = ax.plot(*proj(pts_all[0]), "-o", color="black", lw=3, ms=4)
+    (trail,) = ax.plot(*proj(ee_all[:1]), "-", color="tab:blue", lw=1)
+    (goal_mark,) = ax.plot(*proj(goals[:1]), "*", color="tab:red", ms=14, mec="black")
     circle = None
     if planar and tolerance:
         circle = ax.add_patch(Circle(goals[0, :2], tolerance, fill=False, color="tab:red", ls="--"))
@@ -83,7 +93,7 @@ def animate_arm(robot: Robot, paths, goals, out_path, *, tolerance: float | None
     def update(f):
         i, _ = frames[f]
         k = int(pick[f])
-        seg = ee_all[starts[i]:k + 1]
+        seg = ee_all[starts[i] : k + 1]
         if planar:
             arm.set_data(*proj(pts_all[k]))
             trail.set_data(*proj(seg))

@@ -38,8 +38,9 @@ def valid_rows(path: np.ndarray) -> np.ndarray:
 
 def _draw_arm(ax, pts: np.ndarray, planar: bool, *, color="black", alpha=1.0, pedestal=0.0, label=None):
     if planar:
-        ax.plot(pts[:, 0], pts[:, 1], "-", color=color, lw=3, alpha=alpha, solid_capstyle="round",
-                label=label, zorder=3)
+        ax.plot(
+            pts[:, 0], pts[:, 1], "-", color=color, lw=3, alpha=alpha, solid_capstyle="round", label=label, zorder=3
+        )
         ax.plot(pts[:-1, 0], pts[:-1, 1], "o", color="white", mec=color, ms=5, alpha=alpha, zorder=4)
         return
     if pedestal:
@@ -63,9 +64,18 @@ def planar_reach(robot: Robot) -> float:
     return robots.reach_bound(robot._replace(d=jnp.zeros(jnp.shape(robot.d), jnp.float32)))
 
 
-def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None = None,
-              success=None, title: str | None = None, legend: str | None = "best",
-              view: tuple[float, float] = (50.0, -100.0)):
+def arm_trace(
+    ax,
+    robot: Robot,
+    trace_q,
+    trace_goal,
+    *,
+    tolerance: float | None = None,
+    success=None,
+    title: str | None = None,
+    legend: str | None = "best",
+    view: tuple[float, float] = (50.0, -100.0),
+):
     """End-effector paths of consecutive episodes with the arm drawn, as the
     paper's Figs. 8 (planar, 2D Axes) and 10 (SCARA, 3D Axes).
 
@@ -103,8 +113,15 @@ def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None 
         pedestal = float(zs.min()) - 0.25 * max(unit, float(np.ptp(zs)) + 4.0 * unit)
     ee_all: list[np.ndarray] = []
     if paths and len(paths[0]):
-        _draw_arm(ax, arm_points(robot, paths[0][0]), planar, color="gray", alpha=0.45,
-                  pedestal=pedestal, label="arm at the start")
+        _draw_arm(
+            ax,
+            arm_points(robot, paths[0][0]),
+            planar,
+            color="gray",
+            alpha=0.45,
+            pedestal=pedestal,
+            label="arm at the start",
+        )
     for i, (path, goal) in enumerate(zip(paths, trace_goal)):
         c = COLORS[i % len(COLORS)]
         if not len(path):
@@ -130,8 +147,7 @@ def arm_trace(ax, robot: Robot, trace_q, trace_goal, *, tolerance: float | None 
             ax.text(goal[0], goal[1], goal[2] + 0.3 * unit, str(i + 1), fontsize=9)
         _draw_arm(ax, arm_points(robot, path[-1]), planar, color=c, alpha=0.9, pedestal=pedestal)
     if planar:
-        ax.add_patch(Circle((0, 0), planar_reach(robot), fill=False, color="lightgray", lw=0.8,
-                            ls=":"))
+        ax.add_patch(Circle((0, 0), planar_reach(robot), fill=False, color="lightgray", lw=0.8, ls=":"))
         ax.set_aspect("equal")
         ax.set_xlabel("x")
         ax.set_ylabel("y")

@@ -15,8 +15,16 @@ from dmarl_jax.report import metrics
 from dmarl_jax.report.style import COLORS
 
 
-def learning_curve(ax, steps, success, *, definition: str = metrics.DEFAULT_DEFINITION,
-                   max_steps: int | None = None, title: str | None = None, best: int | None = None):
+def learning_curve(
+    ax,
+    steps,
+    success,
+    *,
+    definition: str = metrics.DEFAULT_DEFINITION,
+    max_steps: int | None = None,
+    title: str | None = None,
+    best: int | None = None,
+):
     """Steps per episode against episode, as the paper's Figs. 7 and 9.
 
     Draws the best run (:func:`dmarl_jax.report.metrics.best_run`, its
@@ -62,8 +70,9 @@ def learning_curve(ax, steps, success, *, definition: str = metrics.DEFAULT_DEFI
     return ax
 
 
-def compare_learning_curves(ax, curves: Mapping[str, np.ndarray], *, max_steps: int | None = None,
-                            title: str | None = None, band: bool = True):
+def compare_learning_curves(
+    ax, curves: Mapping[str, np.ndarray], *, max_steps: int | None = None, title: str | None = None, band: bool = True
+):
     """Mean steps per episode of several settings, each with its 95% CI.
 
     Args:
@@ -94,9 +103,16 @@ def compare_learning_curves(ax, curves: Mapping[str, np.ndarray], *, max_steps: 
     return ax
 
 
-def convergence_histogram(ax, success, steps, *, definitions: Sequence[str] | None = None,
-                          headline: str = metrics.DEFAULT_DEFINITION, bin_width: int = 5,
-                          title: str | None = None):
+def convergence_histogram(
+    ax,
+    success,
+    steps,
+    *,
+    definitions: Sequence[str] | None = None,
+    headline: str = metrics.DEFAULT_DEFINITION,
+    bin_width: int = 5,
+    title: str | None = None,
+):
     """Histograms of episodes to convergence over restarts, one per
     definition: the headline filled, the others as outlines; runs that
     never converged stand in a last bar marked "never".
@@ -124,18 +140,23 @@ def convergence_histogram(ax, success, steps, *, definitions: Sequence[str] | No
         counts, _ = np.histogram(e[e >= 0], bins=edges)
         n_never = int(np.sum(e < 0))
         s = metrics.summarize(success, steps, name)
-        ci = (f"mean {s['mean']:.1f} [{s['ci_low']:.1f}, {s['ci_high']:.1f}]"
-              if s["converged"] > 0 else "none converged")
+        ci = f"mean {s['mean']:.1f} [{s['ci_low']:.1f}, {s['ci_high']:.1f}]" if s["converged"] > 0 else "none converged"
         label = f"{name}: {ci}, {n_never}/{R} never"
         c = COLORS[i % len(COLORS)]
         if name == headline:
-            handles.append(ax.bar(edges[:-1], counts, width=bin_width, align="edge", color=c, alpha=0.6,
-                                  label=label))
-            ax.bar([never_x], [n_never], width=bin_width * 0.8, color=c, alpha=0.6,
-                   hatch="//")
+            handles.append(ax.bar(edges[:-1], counts, width=bin_width, align="edge", color=c, alpha=0.6, label=label))
+            ax.bar([never_x], [n_never], width=bin_width * 0.8, color=c, alpha=0.6, hatch="//")
         else:
-            handles.extend(ax.step(np.append(edges, edges[-1]), np.concatenate([[0], counts, [0]]),
-                                   where="pre", color=c, lw=1.3, label=label))
+            handles.extend(
+                ax.step(
+                    np.append(edges, edges[-1]),
+                    np.concatenate([[0], counts, [0]]),
+                    where="pre",
+                    color=c,
+                    lw=1.3,
+                    label=label,
+                )
+            )
             ax.plot([never_x], [n_never], "o", color=c)
     tick_step = bin_width * max(1, math.ceil(n_bins / 10))
     ticks = list(range(0, n_bins * bin_width + 1, tick_step))
@@ -149,8 +170,16 @@ def convergence_histogram(ax, success, steps, *, definitions: Sequence[str] | No
     return ax
 
 
-def convergence_by_value(ax, values: Sequence, stats: Sequence[dict], *, label: str | None = None,
-                         offset: float = 0.0, color=None, log_x: bool = False):
+def convergence_by_value(
+    ax,
+    values: Sequence,
+    stats: Sequence[dict],
+    *,
+    label: str | None = None,
+    offset: float = 0.0,
+    color=None,
+    log_x: bool = False,
+):
     """Mean episodes to convergence with its bootstrap 95% CI against a
     swept value, each point labelled with the fraction of restarts that
     converged.
@@ -172,13 +201,13 @@ def convergence_by_value(ax, values: Sequence, stats: Sequence[dict], *, label: 
     lo = np.array([s["ci_low"] for s in stats], np.float64)
     hi = np.array([s["ci_high"] for s in stats], np.float64)
     err = np.vstack([m - lo, hi - m])
-    bars = ax.errorbar(xs, m, yerr=np.where(np.isnan(err), 0, err), fmt="o-", capsize=3, color=color,
-                       label=label)
+    bars = ax.errorbar(xs, m, yerr=np.where(np.isnan(err), 0, err), fmt="o-", capsize=3, color=color, label=label)
     c = bars[0].get_color()
     for xi, mi, s in zip(xs, m, stats):
         if not np.isnan(mi):
-            ax.annotate(f"{s['converged']:.0%}", (xi, mi), xytext=(4, -10), textcoords="offset points",
-                        fontsize=7, color=c)
+            ax.annotate(
+                f"{s['converged']:.0%}", (xi, mi), xytext=(4, -10), textcoords="offset points", fontsize=7, color=c
+            )
     if log_x:
         ax.set_xscale("log")
     ax.set_ylabel("episodes to convergence (mean, 95% CI)")

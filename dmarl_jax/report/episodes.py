@@ -43,6 +43,7 @@ class EpisodeTableError(ValueError):
 
 # -- the table -----------------------------------------------------------------------
 
+
 def episode_table(results, definition: str | None = None) -> dict[str, np.ndarray]:
     """Every episode of a results folder as a long table, one row per
     experiment x setting x restart x episode in that order (the order of
@@ -92,10 +93,10 @@ def episode_table(results, definition: str | None = None) -> dict[str, np.ndarra
         shape [settings, restarts, episodes], or ``definition`` is unknown.
     """
     if definition is not None and definition not in metrics.DEFINITIONS:
-        raise EpisodeTableError(f"definition {definition!r} is unknown; allowed: "
-                                f"{', '.join(metrics.DEFINITIONS)}")
-    parts = [_part(name, overrides, arrays, definition or own)
-             for name, overrides, arrays, own in _experiments(results)]
+        raise EpisodeTableError(f"definition {definition!r} is unknown; allowed: {', '.join(metrics.DEFINITIONS)}")
+    parts = [
+        _part(name, overrides, arrays, definition or own) for name, overrides, arrays, own in _experiments(results)
+    ]
     swept = _union(p["swept"] for p in parts)
     measures = _union(p["measures"] for p in parts)
     per_part = [np.full(len(p["overrides"]), p["per_setting"], np.int64) for p in parts]
@@ -123,10 +124,12 @@ def _experiments(results):
     if isinstance(results, dict) and {"arrays", "meta"} <= set(results):
         return _from_store(results)
     if isinstance(results, (list, tuple)) and all(isinstance(r, ExperimentResult) for r in results):
-        return [(r.cfg["experiment"]["name"], list(r.overrides), r.arrays, r.cfg["metrics"]["definition"])
-                for r in results]
-    raise EpisodeTableError(f"expected a results folder, what store.load returns or ExperimentResults; got "
-                            f"{type(results).__name__}")
+        return [
+            (r.cfg["experiment"]["name"], list(r.overrides), r.arrays, r.cfg["metrics"]["definition"]) for r in results
+        ]
+    raise EpisodeTableError(
+        f"expected a results folder, what store.load returns or ExperimentResults; got {type(results).__name__}"
+    )
 
 
 def _from_store(loaded: dict):
@@ -136,20 +139,28 @@ def _from_store(loaded: dict):
     summary.csv."""
     meta = loaded["meta"]
     if meta.get("complete") is not True:
-        raise store.IncompleteResultsError("the results are not complete (read with allow_incomplete=True): "
-                                           "there are no per-episode arrays yet")
+        raise store.IncompleteResultsError(
+            "the results are not complete (read with allow_incomplete=True): there are no per-episode arrays yet"
+        )
     exps = meta.get("experiments") or []
     names = [e["name"] for e in exps]
     arrays: dict[str, dict] = {n: {} for n in names}
     for k, v in loaded["arrays"].items():
         owner = max((n for n in names if k.startswith(f"{n}.")), key=len, default=None)
         if owner is not None:
-            arrays[owner][k[len(owner) + 1:]] = v
+            arrays[owner][k[len(owner) + 1 :]] = v
     heads: dict = {}
     for row in loaded.get("summary") or []:
         heads.setdefault(row.get("experiment"), row.get("definition"))
-    return [(e["name"], list(e.get("settings", [{}])), arrays[e["name"]],
-             heads.get(e["name"]) or metrics.DEFAULT_DEFINITION) for e in exps]
+    return [
+        (
+            e["name"],
+            list(e.get("settings", [{}])),
+            arrays[e["name"]],
+            heads.get(e["name"]) or metrics.DEFAULT_DEFINITION,
+        )
+        for e in exps
+    ]
 
 
 def _part(name: str, overrides: list, arrays: dict, definition: str) -> dict:
@@ -160,11 +171,14 @@ def _part(name: str, overrides: list, arrays: dict, definition: str) -> dict:
             raise EpisodeTableError(f"{where} has no {k} array, so it has no per-episode results")
     shape = np.shape(arrays["steps"])
     if len(shape) != 3 or np.shape(arrays["success"]) != shape or shape[0] != len(overrides):
-        raise EpisodeTableError(f"{where}: steps {shape} and success {np.shape(arrays['success'])} must both be "
-                                f"[{len(overrides)} settings, restarts, episodes]")
+        raise EpisodeTableError(
+            f"{where}: steps {shape} and success {np.shape(arrays['success'])} must both be "
+            f"[{len(overrides)} settings, restarts, episodes]"
+        )
     if definition not in metrics.DEFINITIONS:
-        raise EpisodeTableError(f"{where}: convergence definition {definition!r} is unknown; allowed: "
-                                f"{', '.join(metrics.DEFINITIONS)}")
+        raise EpisodeTableError(
+            f"{where}: convergence definition {definition!r} is unknown; allowed: {', '.join(metrics.DEFINITIONS)}"
+        )
     S, R, K = shape
     order = ["success", "steps"] + [k for k in arrays if k not in ("success", "steps")]
     measures = {}
@@ -175,10 +189,18 @@ def _part(name: str, overrides: list, arrays: dict, definition: str) -> dict:
                 raise EpisodeTableError(f"{where}: its array {k!r} has the name of a column of the table")
             measures[k] = a.reshape(-1)
     conv = metrics.episodes_to_convergence(arrays["success"], arrays["steps"], definition)
-    return {"name": name, "overrides": overrides, "rows": S * R * K, "per_setting": R * K,
-            "swept": list(dict.fromkeys(k for ov in overrides for k in ov)), "measures": measures,
-            "setting": np.repeat(np.arange(S), R * K), "restart": np.tile(np.repeat(np.arange(R), K), S),
-            "episode": np.tile(np.arange(K), S * R), "convergence": np.repeat(np.asarray(conv).reshape(-1), K)}
+    return {
+        "name": name,
+        "overrides": overrides,
+        "rows": S * R * K,
+        "per_setting": R * K,
+        "swept": list(dict.fromkeys(k for ov in overrides for k in ov)),
+        "measures": measures,
+        "setting": np.repeat(np.arange(S), R * K),
+        "restart": np.tile(np.repeat(np.arange(R), K), S),
+        "episode": np.tile(np.arange(K), S * R),
+        "convergence": np.repeat(np.asarray(conv).reshape(-1), K),
+    }
 
 
 def _union(lists) -> list:
@@ -207,13 +229,17 @@ def _typed(values: list) -> np.ndarray:
     missing = len(present) < len(values)
     if present and all(isinstance(v, (bool, np.bool_)) for v in present) and not missing:
         return np.array(values, bool)
-    if present and all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-                       for v in present) and not missing:
+    if (
+        present
+        and all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in present)
+        and not missing
+    ):
         return np.array(values, np.int64)
     if present and all(isinstance(v, (int, float, np.integer, np.floating)) for v in present):
         return np.array([np.nan if v is _MISSING else float(v) for v in values], np.float64)
-    return np.array(["" if v is _MISSING else json.dumps(v) if isinstance(v, (list, dict)) else str(v)
-                     for v in values], str)
+    return np.array(
+        ["" if v is _MISSING else json.dumps(v) if isinstance(v, (list, dict)) else str(v) for v in values], str
+    )
 
 
 def _join(pieces: list, rows: list) -> np.ndarray:
@@ -230,8 +256,7 @@ def _as_table(table_or_results) -> dict[str, np.ndarray]:
         cols = {str(k): np.asarray(v) for k, v in table_or_results.items()}
         lengths = {v.shape for v in cols.values()}
         if len(lengths) > 1 or any(len(s) != 1 for s in lengths):
-            raise EpisodeTableError(f"a table is a dict of 1-D columns of one length; got shapes "
-                                    f"{sorted(lengths)[:3]}")
+            raise EpisodeTableError(f"a table is a dict of 1-D columns of one length; got shapes {sorted(lengths)[:3]}")
         return cols
     return episode_table(table_or_results)
 
@@ -241,6 +266,7 @@ def n_rows(table: dict) -> int:
 
 
 # -- writing -----------------------------------------------------------------------
+
 
 def table_format(path=None, format: str | None = None, flag: str | None = None) -> str:
     """The format a table is written in: ``format`` when given, else the
@@ -262,15 +288,18 @@ def table_format(path=None, format: str | None = None, flag: str | None = None) 
         if format not in FORMATS:
             raise EpisodeTableError(f"format {format!r} is unknown; allowed: {', '.join(FORMATS)}")
         if suffix in SUFFIXES and SUFFIXES[suffix] != format:
-            raise EpisodeTableError(f"{label} is a {suffix} name but the format asked is {format}; give a name "
-                                    f"ending in .{format}")
+            raise EpisodeTableError(
+                f"{label} is a {suffix} name but the format asked is {format}; give a name ending in .{format}"
+            )
         return format
     if path is None:
         return "csv"
     if suffix not in SUFFIXES:
         what = f"the suffix {suffix!r}" if suffix else "a name without a suffix"
-        raise EpisodeTableError(f"{label}: cannot tell the format from {what}; allowed suffixes: "
-                                f"{', '.join(SUFFIXES)} (or give the format: {', '.join(FORMATS)})")
+        raise EpisodeTableError(
+            f"{label}: cannot tell the format from {what}; allowed suffixes: "
+            f"{', '.join(SUFFIXES)} (or give the format: {', '.join(FORMATS)})"
+        )
     return SUFFIXES[suffix]
 
 
@@ -280,8 +309,9 @@ def _pyarrow():
         import pyarrow  # noqa: PLC0415 (optional: imported only when asked for)
         import pyarrow.parquet  # noqa: PLC0415
     except ImportError:
-        raise EpisodeTableError("parquet needs pyarrow, which is not installed: pip install pyarrow "
-                                "(or write CSV)") from None
+        raise EpisodeTableError(
+            "parquet needs pyarrow, which is not installed: pip install pyarrow (or write CSV)"
+        ) from None
     return pyarrow, pyarrow.parquet
 
 
@@ -335,8 +365,10 @@ def check_target(path, flag: str | None = None) -> Path:
     p = check_new_file(path, flag)
     if os.path.lexists(p) and not is_episode_table(p):
         label = f"{flag} {path}" if flag else str(path)
-        raise PathError(f"{label}: exists and is not an episode table written by dmarl_jax; it is left as it is "
-                        f"(remove it or choose another name)")
+        raise PathError(
+            f"{label}: exists and is not an episode table written by dmarl_jax; it is left as it is "
+            f"(remove it or choose another name)"
+        )
     return p
 
 
@@ -357,7 +389,7 @@ def csv_chunks(table: dict, rows: int = CSV_ROWS):
     for start in range(0, n, rows):
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerows(zip(*(_cell_text(col[start:start + rows]) for col in table.values())))
+        w.writerows(zip(*(_cell_text(col[start : start + rows]) for col in table.values())))
         yield buf.getvalue()
 
 

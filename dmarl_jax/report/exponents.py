@@ -34,14 +34,36 @@ from dmarl_jax.core import rewards
 from dmarl_jax.engine import plan
 from dmarl_jax.report import metrics
 
-__all__ = ["ScaleRuns", "bonus_paragraph", "bonus_per_step", "censored_summary", "ci_text", "common_beta_paragraph",
-           "common_scale_runs", "convergence_table", "detectably", "disjoint", "divergence", "goal_curves",
-           "goal_range", "kind_label", "kinds_paragraph", "noise_paragraph", "punishment_curves",
-           "punishment_growth", "quick_note", "setting_index", "setting_label", "shapes_paragraph",
-           "summaries", "sweep_paragraph"]
+__all__ = [
+    "ScaleRuns",
+    "bonus_paragraph",
+    "bonus_per_step",
+    "censored_summary",
+    "ci_text",
+    "common_beta_paragraph",
+    "common_scale_runs",
+    "convergence_table",
+    "detectably",
+    "disjoint",
+    "divergence",
+    "goal_curves",
+    "goal_range",
+    "kind_label",
+    "kinds_paragraph",
+    "noise_paragraph",
+    "punishment_curves",
+    "punishment_growth",
+    "quick_note",
+    "setting_index",
+    "setting_label",
+    "shapes_paragraph",
+    "summaries",
+    "sweep_paragraph",
+]
 
 
 # -- the shapes of eq. (4) and (5) ---------------------------------------------------
+
 
 def goal_curves(p, d, ns) -> np.ndarray:
     """[len(ns), len(d)] eq. (4), ``goal_beta / (1 + d**n)``, for each n.
@@ -103,6 +125,7 @@ def bonus_per_step(p, tolerance: float, d, step_beta: float | None = None) -> np
 
 # -- episodes to convergence -----------------------------------------------------------
 
+
 def censored_summary(success, steps, definition: str = metrics.DEFAULT_DEFINITION) -> dict:
     """:func:`dmarl_jax.report.metrics.summarize` of one setting's R runs
     ([R, K] ``success`` and ``steps``), plus ``cens_low`` and ``cens_high``:
@@ -118,8 +141,10 @@ def censored_summary(success, steps, definition: str = metrics.DEFAULT_DEFINITIO
 def summaries(res, definition: str = metrics.DEFAULT_DEFINITION) -> list[dict]:
     """One :func:`censored_summary` per setting of an experiment's result
     (:class:`dmarl_jax.engine.execute.ExperimentResult`), in its order."""
-    return [censored_summary(res.arrays["success"][i], res.arrays["steps"][i], definition)
-            for i in range(len(res.overrides))]
+    return [
+        censored_summary(res.arrays["success"][i], res.arrays["steps"][i], definition)
+        for i in range(len(res.overrides))
+    ]
 
 
 def convergence_table(labels: Mapping[str, Sequence[str]], stats: Sequence[dict], success: bool = False) -> str:
@@ -135,6 +160,7 @@ def convergence_table(labels: Mapping[str, Sequence[str]], stats: Sequence[dict]
       the table: the label columns, the fraction of runs that converged, the
       mean over those and its 95% CI, the censored mean and its 95% CI.
     """
+
     def numeric(col):
         try:
             return all(float(v) == float(v) for v in col)
@@ -151,8 +177,10 @@ def convergence_table(labels: Mapping[str, Sequence[str]], stats: Sequence[dict]
     rows = [head]
     for i, s in enumerate(stats):
         row = " ".join(f"{labels[t][i]:{align[t]}{w}}" for t, w in widths.items())
-        row += (f" {s['converged']:>6.2f} {s['mean']:>6.1f} {ci(s['ci_low'], s['ci_high']):>14}"
-                f" {s['mean_censored']:>9.1f} {ci(s['cens_low'], s['cens_high']):>14}")
+        row += (
+            f" {s['converged']:>6.2f} {s['mean']:>6.1f} {ci(s['ci_low'], s['ci_high']):>14}"
+            f" {s['mean_censored']:>9.1f} {ci(s['cens_low'], s['cens_high']):>14}"
+        )
         row += f" {s['success_rate']:>8.2f}" if success else ""
         rows.append(row)
     return "\n".join(rows)
@@ -168,8 +196,10 @@ def detectably(stats: Sequence[dict], ref: int) -> tuple[list[int], list[int]]:
     detectably lower, respectively higher, than that of setting ``ref``."""
     r = stats[ref]
     differ = [i for i, s in enumerate(stats) if i != ref and disjoint(s, r)]
-    return ([i for i in differ if stats[i]["mean_censored"] < r["mean_censored"]],
-            [i for i in differ if stats[i]["mean_censored"] > r["mean_censored"]])
+    return (
+        [i for i in differ if stats[i]["mean_censored"] < r["mean_censored"]],
+        [i for i in differ if stats[i]["mean_censored"] > r["mean_censored"]],
+    )
 
 
 def setting_index(overrides: Sequence[dict], values: Mapping) -> int:
@@ -187,9 +217,11 @@ def setting_index(overrides: Sequence[dict], values: Mapping) -> int:
 
 # -- beta as a common scale -------------------------------------------------------------
 
+
 @dataclasses.dataclass(frozen=True)
 class ScaleRuns:
     """One config's runs for several ``reward.beta``, all with the same keys."""
+
     betas: tuple[float, ...]
     steps: np.ndarray  #: [len(betas), R, K] steps per episode
     success: np.ndarray  #: [len(betas), R, K] bool
@@ -220,8 +252,9 @@ def common_scale_runs(cfg: dict, betas: Sequence[float]) -> ScaleRuns:
     keys = plan.run_keys(cfg["experiment"]["seed"], [grids.setting_id({})] * len(betas), restarts)
     out = jax.block_until_ready(jax.jit(train.make_train_batch(C.train_spec(cfg)))(keys, params))
     shape = (len(betas), restarts, -1)
-    return ScaleRuns(tuple(float(b) for b in betas), np.asarray(out.steps).reshape(shape),
-                     np.asarray(out.success).reshape(shape))
+    return ScaleRuns(
+        tuple(float(b) for b in betas), np.asarray(out.steps).reshape(shape), np.asarray(out.success).reshape(shape)
+    )
 
 
 def divergence(steps, ref: int) -> list[tuple[int, list[int]]]:
@@ -246,6 +279,7 @@ def divergence(steps, ref: int) -> list[tuple[int, list[int]]]:
 
 # -- the conclusions, as text ------------------------------------------------------------
 
+
 def ci_text(s: dict) -> str:
     """A setting's censored mean and its 95% CI: ``52.1 [38.5, 65.2]``."""
     return f"{s['mean_censored']:.1f} [{s['cens_low']:.1f}, {s['cens_high']:.1f}]"
@@ -263,17 +297,21 @@ def kind_label(ov: dict) -> str:
     if ov["reward.kind"] == "discrete":
         return f"discrete (1, {ov['reward.step_value']:g}, -1)"
     return {"authors": "authors (elbow rule)", "continuous": "continuous eq. (4)/(5)"}.get(
-        ov["reward.kind"], ov["reward.kind"])
+        ov["reward.kind"], ov["reward.kind"]
+    )
 
 
 def quick_note(restarts: int, episodes: int) -> str:
     """The warning above conclusions drawn from a smoke-test-sized run."""
-    return (f"**Quick setting ({restarts} restarts x {episodes} episodes): the sentences below are "
-            "generated as in the full run, but these numbers carry no statistical weight.**")
+    return (
+        f"**Quick setting ({restarts} restarts x {episodes} episodes): the sentences below are "
+        "generated as in the full run, but these numbers carry no statistical weight.**"
+    )
 
 
-def shapes_paragraph(goal_lo: float, goal_hi: float, ns: Sequence[float], growth: Sequence[float],
-                     near: float = 2.0, far: float = 20.0) -> str:
+def shapes_paragraph(
+    goal_lo: float, goal_hi: float, ns: Sequence[float], growth: Sequence[float], near: float = 2.0, far: float = 20.0
+) -> str:
     """What n does to eq. (4) and (5).
 
     Args:
@@ -281,10 +319,12 @@ def shapes_paragraph(goal_lo: float, goal_hi: float, ns: Sequence[float], growth
       ns: the exponents, ascending.
       growth: :func:`punishment_growth` of each n, from ``near`` to ``far``.
     """
-    return (f"**Shapes.** Within the tolerance the goal reward of eq. (4) lies between {goal_lo:.2f} beta and "
-            f"{goal_hi:.2f} beta for every n tried, so n barely changes what reaching the goal is worth; it "
-            f"reshapes eq. (5), whose punishment grows {growth[0]:.3g}x to {growth[-1]:.3g}x from d = {near:g} "
-            f"to d = {far:g} as n goes from {ns[0]:g} to {ns[-1]:g}.")
+    return (
+        f"**Shapes.** Within the tolerance the goal reward of eq. (4) lies between {goal_lo:.2f} beta and "
+        f"{goal_hi:.2f} beta for every n tried, so n barely changes what reaching the goal is worth; it "
+        f"reshapes eq. (5), whose punishment grows {growth[0]:.3g}x to {growth[-1]:.3g}x from d = {near:g} "
+        f"to d = {far:g} as n goes from {ns[0]:g} to {ns[-1]:g}."
+    )
 
 
 def bonus_paragraph(bonus: Mapping[str, float], d: float) -> str:
@@ -294,6 +334,7 @@ def bonus_paragraph(bonus: Mapping[str, float], d: float) -> str:
       bonus: {protocol: :func:`bonus_per_step` at distance ``d`` and the
         protocol's eq. (5) beta}.
     """
+
     def share(x):
         if x < 0.1:
             return "almost all eq. (5)"
@@ -302,8 +343,10 @@ def bonus_paragraph(bonus: Mapping[str, float], d: float) -> str:
         return "a mix of both equations"
 
     worth = ", ".join(f"{x:.3g} on the {name} protocol" for name, x in bonus.items())
-    returns = ", ".join(f"the {name} agents' " + ("returns are " if k == 0 else "") + share(x)
-                        for k, (name, x) in enumerate(bonus.items()))
+    returns = ", ".join(
+        f"the {name} agents' " + ("returns are " if k == 0 else "") + share(x)
+        for k, (name, x) in enumerate(bonus.items())
+    )
     return f"One goal bonus is worth this many steps of punishment at d = {d:g}: {worth}. So {returns}."
 
 
@@ -319,23 +362,30 @@ def sweep_paragraph(name: str, stats: Sequence[dict], overrides: Sequence[dict],
     """
     order = sorted(range(len(stats)), key=lambda i: (stats[i]["mean_censored"], i))
     best, worst = order[0], order[-1]
-    text = (f"**{name}, n x beta.** Censored mean episodes to convergence ranges from {ci_text(stats[best])} "
-            f"({setting_label(overrides[best])}) to {ci_text(stats[worst])} ({setting_label(overrides[worst])}) "
-            f"over {len(stats)} settings; the reference {setting_label(overrides[ref])} gives "
-            f"{ci_text(stats[ref])}. ")
+    text = (
+        f"**{name}, n x beta.** Censored mean episodes to convergence ranges from {ci_text(stats[best])} "
+        f"({setting_label(overrides[best])}) to {ci_text(stats[worst])} ({setting_label(overrides[worst])}) "
+        f"over {len(stats)} settings; the reference {setting_label(overrides[ref])} gives "
+        f"{ci_text(stats[ref])}. "
+    )
     faster, slower = detectably(stats, ref)
     if not faster and not slower:
         ns = [ov["reward.n"] for ov in overrides]
-        return text + (f"No setting differs detectably from it at {restarts} restarts: over n = {min(ns):g} to "
-                       f"{max(ns):g} and this range of eq. (5)'s beta, the sweep detects no effect of the "
-                       "reward's shape.")
+        return text + (
+            f"No setting differs detectably from it at {restarts} restarts: over n = {min(ns):g} to "
+            f"{max(ns):g} and this range of eq. (5)'s beta, the sweep detects no effect of the "
+            "reward's shape."
+        )
     listed = lambda idx: "; ".join(setting_label(overrides[i]) for i in idx) or "none"
-    return text + (f"{len(faster) + len(slower)} of {len(stats) - 1} settings differ detectably: "
-                   f"faster {listed(faster)}; slower {listed(slower)}.")
+    return text + (
+        f"{len(faster) + len(slower)} of {len(stats) - 1} settings differ detectably: "
+        f"faster {listed(faster)}; slower {listed(slower)}."
+    )
 
 
-def common_beta_paragraph(betas: Sequence[float], stats: Sequence[dict], diverged: Sequence[tuple[int, list]],
-                          restarts: int) -> str:
+def common_beta_paragraph(
+    betas: Sequence[float], stats: Sequence[dict], diverged: Sequence[tuple[int, list]], restarts: int
+) -> str:
     """beta as a common scale of both equations.
 
     Args:
@@ -349,11 +399,16 @@ def common_beta_paragraph(betas: Sequence[float], stats: Sequence[dict], diverge
     if others:
         same += " except " + ", ".join(others) + " (float32 rounding, amplified by learning)"
     means = ", ".join(f"{ci_text(s)} (beta {b:g})" for b, s in zip(betas, stats))
-    any_disjoint = any(disjoint(a, b) for i, a in enumerate(stats) for b in stats[i + 1:])
-    verdict = (". Some CIs are disjoint, which the invariance does not predict: inspect these runs." if any_disjoint
-               else ". beta alone is no tuning knob; only the ratio of eq. (4)'s beta to eq. (5)'s can matter.")
-    return (f"**Common beta.** With the same keys, scaling both equations by beta in {list(betas)} {same}, as "
-            f"the exact scale invariance predicts; the censored means are {means}{verdict}")
+    any_disjoint = any(disjoint(a, b) for i, a in enumerate(stats) for b in stats[i + 1 :])
+    verdict = (
+        ". Some CIs are disjoint, which the invariance does not predict: inspect these runs."
+        if any_disjoint
+        else ". beta alone is no tuning knob; only the ratio of eq. (4)'s beta to eq. (5)'s can matter."
+    )
+    return (
+        f"**Common beta.** With the same keys, scaling both equations by beta in {list(betas)} {same}, as "
+        f"the exact scale invariance predicts; the censored means are {means}{verdict}"
+    )
 
 
 def noise_paragraph(setting: str, estimates: Mapping[str, dict], restarts: int) -> str:
@@ -366,9 +421,11 @@ def noise_paragraph(setting: str, estimates: Mapping[str, dict], restarts: int) 
     """
     means = [s["mean_censored"] for s in estimates.values()]
     runs = ", ".join(f"{ci_text(s)} ({where})" for where, s in estimates.items())
-    return (f"**Noise.** {setting[:1].upper() + setting[1:]} ran {len(estimates)} times above under different "
-            f"keys: {runs}. A spread of {max(means) - min(means):.1f} episodes between estimates of one setting "
-            f"is the size of difference that {restarts} restarts cannot resolve.")
+    return (
+        f"**Noise.** {setting[:1].upper() + setting[1:]} ran {len(estimates)} times above under different "
+        f"keys: {runs}. A spread of {max(means) - min(means):.1f} episodes between estimates of one setting "
+        f"is the size of difference that {restarts} restarts cannot resolve."
+    )
 
 
 def kinds_paragraph(name: str, labels: Sequence[str], stats: Sequence[dict]) -> str:
@@ -387,17 +444,23 @@ def kinds_paragraph(name: str, labels: Sequence[str], stats: Sequence[dict]) -> 
     discrete = [i for i, lab in enumerate(labels) if lab.startswith("discrete")]
     faster, slower = detectably(stats, cont)
     verdict = lambda i: "slower" if i in slower else "faster" if i in faster else "not detectably different"
-    parts = "; ".join(f"{labels[i]}: {ci_text(stats[i])}, {stats[i]['converged']:.0%} converged ({verdict(i)})"
-                      for i in discrete)
-    text = (f"**{name}, discrete vs continuous.** Continuous eq. (4)/(5): {ci_text(c)}, {c['converged']:.0%} of "
-            f"runs converged; {parts}. ")
+    parts = "; ".join(
+        f"{labels[i]}: {ci_text(stats[i])}, {stats[i]['converged']:.0%} converged ({verdict(i)})" for i in discrete
+    )
+    text = (
+        f"**{name}, discrete vs continuous.** Continuous eq. (4)/(5): {ci_text(c)}, {c['converged']:.0%} of "
+        f"runs converged; {parts}. "
+    )
     worse = [i for i in discrete if i in slower]
     if discrete and len(worse) == len(discrete):
         text += "On this robot the paper's claim holds: every discrete reward learns detectably slower."
     elif worse:
-        text += ("The paper's claim holds only in part here: " + ", ".join(labels[i] for i in worse)
-                 + f" {'is' if len(worse) == 1 else 'are'} detectably slower, the other discrete "
-                 + ("reward is not." if len(discrete) - len(worse) == 1 else "rewards are not."))
+        text += (
+            "The paper's claim holds only in part here: "
+            + ", ".join(labels[i] for i in worse)
+            + f" {'is' if len(worse) == 1 else 'are'} detectably slower, the other discrete "
+            + ("reward is not." if len(discrete) - len(worse) == 1 else "rewards are not.")
+        )
     else:
         text += "On this robot the data do not support the paper's claim: no discrete reward is detectably slower."
     if "authors (elbow rule)" in labels:

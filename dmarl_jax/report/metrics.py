@@ -28,9 +28,23 @@ from dmarl_jax.core.convergence import (
     sustained_success,
 )
 
-__all__ = ["DEFAULT_DEFINITION", "DEFINITIONS", "NEVER", "Definition", "best_run", "bootstrap_ci",
-           "episodes_to_convergence", "first_streak", "mean_ci", "path_ratio", "sign_flips", "steps_plateau",
-           "success_thereafter", "summarize", "sustained_success"]
+__all__ = [
+    "DEFAULT_DEFINITION",
+    "DEFINITIONS",
+    "NEVER",
+    "Definition",
+    "best_run",
+    "bootstrap_ci",
+    "episodes_to_convergence",
+    "first_streak",
+    "mean_ci",
+    "path_ratio",
+    "sign_flips",
+    "steps_plateau",
+    "success_thereafter",
+    "summarize",
+    "sustained_success",
+]
 
 
 def episodes_to_convergence(success, steps, definition: str = DEFAULT_DEFINITION) -> np.ndarray:
@@ -57,8 +71,9 @@ def bootstrap_ci(x: np.ndarray, n_boot: int = 2000, level: float = 0.95, seed: i
     return float(lo), float(hi)
 
 
-def summarize(success, steps, definition: str = DEFAULT_DEFINITION, last: int = 10,
-              n_boot: int = 2000, seed: int = 0) -> dict:
+def summarize(
+    success, steps, definition: str = DEFAULT_DEFINITION, last: int = 10, n_boot: int = 2000, seed: int = 0
+) -> dict:
     """Statistics of one setting's R runs.
 
     Args:
@@ -131,6 +146,7 @@ def mean_ci(x: np.ndarray, level_z: float = 1.96):
 
 
 # -- the zigzag near the goal (paper Sec. 5.1) ------------------------------------
+
 
 def _valid_steps(positions: np.ndarray) -> np.ndarray:
     """[..., L] True where a NaN-padded path [..., L, 3] has a position."""

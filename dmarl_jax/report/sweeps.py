@@ -14,8 +14,14 @@ import numpy as np
 from dmarl_jax.report.tables import value_text
 
 
-def sweep_matrix(stats: Sequence[dict], overrides: Sequence[dict], x_key: str, y_key: str | None = None,
-                 statistic: str = "mean_censored", reduce: str = "mean"):
+def sweep_matrix(
+    stats: Sequence[dict],
+    overrides: Sequence[dict],
+    x_key: str,
+    y_key: str | None = None,
+    statistic: str = "mean_censored",
+    reduce: str = "mean",
+):
     """A [len(y), len(x)] table of one statistic over two swept keys.
 
     Settings that differ in other keys are reduced to one number per cell
@@ -56,9 +62,20 @@ def _axis_values(values):
     return keys
 
 
-def sweep_heatmap(ax, values, x_values: Sequence, y_values: Sequence, *, xlabel: str = "",
-                  ylabel: str = "", label: str = "", fmt: str = "{:.0f}", cmap: str = "viridis_r",
-                  title: str | None = None, annotate_max: int = 150):
+def sweep_heatmap(
+    ax,
+    values,
+    x_values: Sequence,
+    y_values: Sequence,
+    *,
+    xlabel: str = "",
+    ylabel: str = "",
+    label: str = "",
+    fmt: str = "{:.0f}",
+    cmap: str = "viridis_r",
+    title: str | None = None,
+    annotate_max: int = 150,
+):
     """A heatmap of one statistic over a two-key sweep, cells annotated when
     there are at most ``annotate_max`` (NaN cells, e.g. no run converged,
     are left blank and grey).
@@ -78,8 +95,7 @@ def sweep_heatmap(ax, values, x_values: Sequence, y_values: Sequence, *, xlabel:
     masked = np.ma.masked_invalid(v)
     cm = matplotlib.colormaps[cmap].with_extremes(bad="lightgray")
     im = ax.imshow(masked, cmap=cm, aspect="auto", origin="lower")
-    ax.set_xticks(range(len(x_values)), [value_text(x, 6) for x in x_values],
-                  rotation=45 if len(x_values) > 6 else 0)
+    ax.set_xticks(range(len(x_values)), [value_text(x, 6) for x in x_values], rotation=45 if len(x_values) > 6 else 0)
     ax.set_yticks(range(len(y_values)), [value_text(y, 6) for y in y_values])
     finite = v[np.isfinite(v)]
     mid = (finite.min() + finite.max()) / 2 if finite.size else 0.0
@@ -88,8 +104,15 @@ def sweep_heatmap(ax, values, x_values: Sequence, y_values: Sequence, *, xlabel:
             for j in range(v.shape[1]):
                 if np.isfinite(v[i, j]):
                     dark = (v[i, j] > mid) == cmap.endswith("_r")
-                    ax.text(j, i, fmt.format(v[i, j]), ha="center", va="center", fontsize=8,
-                            color="white" if dark else "black")
+                    ax.text(
+                        j,
+                        i,
+                        fmt.format(v[i, j]),
+                        ha="center",
+                        va="center",
+                        fontsize=8,
+                        color="white" if dark else "black",
+                    )
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.figure.colorbar(im, ax=ax, label=label)
@@ -98,8 +121,16 @@ def sweep_heatmap(ax, values, x_values: Sequence, y_values: Sequence, *, xlabel:
     return ax
 
 
-def sweep_scatter(ax, stats: Sequence[dict], overrides: Sequence[dict], x_key: str, y_key: str, *,
-                  statistic: str = "mean_censored", title: str | None = None):
+def sweep_scatter(
+    ax,
+    stats: Sequence[dict],
+    overrides: Sequence[dict],
+    x_key: str,
+    y_key: str,
+    *,
+    statistic: str = "mean_censored",
+    title: str | None = None,
+):
     """One point per setting over two swept keys, coloured by a statistic:
     the heatmap of a random sweep, whose values do not form a grid."""
     xs = [o.get(x_key) for o in overrides]
@@ -134,7 +165,7 @@ def sweep_curves(axes, steps, success, labels: Sequence[str], window: int = 5):
         (line,) = a1.plot(ep, med, label=lab, lw=1.2)
         a1.fill_between(ep, q25, q75, color=line.get_color(), alpha=0.2, lw=0)
         smooth = np.convolve(ok.mean(axis=0), np.ones(w) / w, mode="valid")
-        a2.plot(ep[w - 1:], smooth, label=lab, lw=1.2, color=line.get_color())
+        a2.plot(ep[w - 1 :], smooth, label=lab, lw=1.2, color=line.get_color())
     a1.set_xlabel("episode")
     a1.set_ylabel("steps (median, IQR over restarts)")
     a2.set_xlabel("episode")

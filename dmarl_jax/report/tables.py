@@ -25,8 +25,10 @@ def summaries(res: ExperimentResult, definition: str | None = None) -> list[dict
     definition = definition or res.cfg["metrics"]["definition"]
     key = ("summaries", definition)
     if key not in res.cache:
-        res.cache[key] = [metrics.summarize(res.arrays["success"][i], res.arrays["steps"][i], definition)
-                          for i in range(len(res.overrides))]
+        res.cache[key] = [
+            metrics.summarize(res.arrays["success"][i], res.arrays["steps"][i], definition)
+            for i in range(len(res.overrides))
+        ]
     return res.cache[key]
 
 
@@ -94,8 +96,10 @@ def print_table(all_results: list[ExperimentResult], file=None, top: int = 10):
     file = file or sys.stdout
     single = [r for r in all_results if len(r.overrides) == 1]
     if single:
-        hdr = (f"{'robot':<13} {'protocol':<24} {'definition':<19} {'runs':>5} {'mean':>6} {'median':>6} "
-               f"{'best':>5} {'conv.':>6} {'95% CI':>13} {'final':>6} {'paper mean':>10} {'paper best':>10}")
+        hdr = (
+            f"{'robot':<13} {'protocol':<24} {'definition':<19} {'runs':>5} {'mean':>6} {'median':>6} "
+            f"{'best':>5} {'conv.':>6} {'95% CI':>13} {'final':>6} {'paper mean':>10} {'paper best':>10}"
+        )
         print(hdr, file=file)
         print("-" * len(hdr), file=file)
         for res in single:
@@ -106,15 +110,21 @@ def print_table(all_results: list[ExperimentResult], file=None, top: int = 10):
             for d in [head] + [d for d in metrics.DEFINITIONS if d != head]:
                 s = summaries(res, d)[0]
                 ci = f"[{fmt(s['ci_low'])}, {fmt(s['ci_high'])}]"
-                print(f"{robot:<13} {cfg['experiment']['name'][-24:]:<24} {d:<19} {s['runs']:>5} "
-                      f"{fmt(s['mean']):>6} {fmt(s['median']):>6} {s['best'] if s['best'] >= 0 else '-':>5} "
-                      f"{s['converged']:>6.2f} {ci:>13} {s['final_success_rate']:>6.2f} {paper['mean']:>10} "
-                      f"{paper['best']:>10}", file=file)
+                print(
+                    f"{robot:<13} {cfg['experiment']['name'][-24:]:<24} {d:<19} {s['runs']:>5} "
+                    f"{fmt(s['mean']):>6} {fmt(s['median']):>6} {s['best'] if s['best'] >= 0 else '-':>5} "
+                    f"{s['converged']:>6.2f} {ci:>13} {s['final_success_rate']:>6.2f} {paper['mean']:>10} "
+                    f"{paper['best']:>10}",
+                    file=file,
+                )
     for res in all_results:
         if len(res.overrides) > 1:
             print_ranking(res, file=file, top=top)
-    print("mean/median/best/CI over the runs that converged; conv. = fraction of runs that converged; "
-          "final = success rate over the last 10 episodes.", file=file)
+    print(
+        "mean/median/best/CI over the runs that converged; conv. = fraction of runs that converged; "
+        "final = success rate over the last 10 episodes.",
+        file=file,
+    )
     for d in dict.fromkeys(r.cfg["metrics"]["definition"] for r in all_results):
         print(f"headline definition {d}: {metrics.DEFINITIONS[d].text}", file=file)
 
@@ -128,17 +138,25 @@ def print_ranking(res: ExperimentResult, file=None, top: int = 10):
     stats = summaries(res, head)
     keys = grids.swept_keys(cfg.get("sweep"))
     order = ranked(res)[:top]
-    print(f"\n{cfg['experiment']['name']} ({cfg['robot']['name']}): best {len(order)} of {len(stats)} settings "
-          f"x {cfg['experiment']['restarts']} restarts, by mean episodes to convergence under {head} "
-          f"(cens.: never-converged runs counted as {K})", file=file)
+    print(
+        f"\n{cfg['experiment']['name']} ({cfg['robot']['name']}): best {len(order)} of {len(stats)} settings "
+        f"x {cfg['experiment']['restarts']} restarts, by mean episodes to convergence under {head} "
+        f"(cens.: never-converged runs counted as {K})",
+        file=file,
+    )
     cols = [f"{k:>{max(len(k), 8)}}" for k in keys]
-    hdr = (f"{'rank':>4} {'setting':>7} {'cens.':>6} {'mean':>6} {'median':>6} {'best':>5} {'conv.':>6} "
-           f"{'95% CI':>13}  " + " ".join(cols))
+    hdr = (
+        f"{'rank':>4} {'setting':>7} {'cens.':>6} {'mean':>6} {'median':>6} {'best':>5} {'conv.':>6} "
+        f"{'95% CI':>13}  " + " ".join(cols)
+    )
     print(hdr, file=file)
     print("-" * len(hdr), file=file)
     for rank, i in enumerate(order, 1):
         s = stats[i]
         ci = f"[{fmt(s['ci_low'])}, {fmt(s['ci_high'])}]"
         vals = " ".join(f"{value_text(res.overrides[i].get(k, '')):>{max(len(k), 8)}}" for k in keys)
-        print(f"{rank:>4} {'#' + str(i):>7} {s['mean_censored']:>6.1f} {fmt(s['mean']):>6} {fmt(s['median']):>6} "
-              f"{s['best'] if s['best'] >= 0 else '-':>5} {s['converged']:>6.2f} {ci:>13}  {vals}", file=file)
+        print(
+            f"{rank:>4} {'#' + str(i):>7} {s['mean_censored']:>6.1f} {fmt(s['mean']):>6} {fmt(s['median']):>6} "
+            f"{s['best'] if s['best'] >= 0 else '-':>5} {s['converged']:>6.2f} {ci:>13}  {vals}",
+            file=file,
+        )

@@ -36,8 +36,9 @@ def _figure_setting(res: ExperimentResult) -> int:
     return 0 if len(res.overrides) == 1 else ranked(res)[0]
 
 
-def write_paper_figures(out_dir, experiment_results, trace_episodes: Sequence[int] | None = None,
-                        dpi: int = 100) -> list[Path]:
+def write_paper_figures(
+    out_dir, experiment_results, trace_episodes: Sequence[int] | None = None, dpi: int = 100
+) -> list[Path]:
     """Writes the paper's Fig. 7 to 10 equivalents for every experiment.
 
     Per experiment ``<name>`` (``cfg["experiment"]["name"]``):
@@ -76,8 +77,15 @@ def write_paper_figures(out_dir, experiment_results, trace_episodes: Sequence[in
         b = metrics.best_run(success, steps, head)
 
         fig, ax = _new_figure((7, 4.2))
-        curves.learning_curve(ax, steps, success, definition=head, max_steps=scfg["env"]["max_steps"], best=b,
-                       title=f"{name} ({robot_name}{where}): learning curve, {R} restarts x {K} episodes")
+        curves.learning_curve(
+            ax,
+            steps,
+            success,
+            definition=head,
+            max_steps=scfg["env"]["max_steps"],
+            best=b,
+            title=f"{name} ({robot_name}{where}): learning curve, {R} restarts x {K} episodes",
+        )
         written.append(_save(fig, out_dir / f"{name}_learning_curve.png", dpi))
 
         if "trace_q" in a and a["trace_q"].shape[2] > 0 and np.any(np.isfinite(a["trace_q"][i, b])):
@@ -91,16 +99,28 @@ def write_paper_figures(out_dir, experiment_results, trace_episodes: Sequence[in
             if traced is not None:
                 tr_succ = success[b][traced]
             eps = f"episodes {traced[0]}-{traced[-1]}" if traced is not None else f"{n_tr} traced episodes"
-            arms.arm_trace(ax, robot, a["trace_q"][i, b], a["trace_goal"][i, b],
-                      tolerance=float(scfg["env"]["tolerance"]), success=tr_succ, legend=None,
-                      title=f"{name}: best run (restart {b}), {eps}")
+            arms.arm_trace(
+                ax,
+                robot,
+                a["trace_q"][i, b],
+                a["trace_goal"][i, b],
+                tolerance=float(scfg["env"]["tolerance"]),
+                success=tr_succ,
+                legend=None,
+                title=f"{name}: best run (restart {b}), {eps}",
+            )
             # Beside the Axes: inside, it would hide goals and paths.
             fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize="small")
             written.append(_save(fig, out_dir / f"{name}_trace.png", dpi))
 
         fig, ax = _new_figure((7, 4))
-        curves.convergence_histogram(ax, success, steps, headline=head,
-                              title=f"{name} ({robot_name}{where}): episodes to convergence, {R} restarts")
+        curves.convergence_histogram(
+            ax,
+            success,
+            steps,
+            headline=head,
+            title=f"{name} ({robot_name}{where}): episodes to convergence, {R} restarts",
+        )
         written.append(_save(fig, out_dir / f"{name}_convergence_hist.png", dpi))
 
     return written
@@ -113,7 +133,7 @@ def _traced_episodes(steps_row, lengths, given=None) -> np.ndarray | None:
     if given is not None:
         return np.asarray(given, int)
     n, K = len(lengths), len(steps_row)
-    if n and n <= K and np.array_equal(np.asarray(steps_row)[K - n:], lengths):
+    if n and n <= K and np.array_equal(np.asarray(steps_row)[K - n :], lengths):
         return np.arange(K - n, K)
     return None
 
@@ -157,18 +177,26 @@ def write_sweep_figures(out_dir, res: ExperimentResult, dpi: int = 100) -> list[
         if sweep.get("mode") == "random" or len(xs) > 40 or len(ys) > 40:
             sweeps.sweep_scatter(ax, stats, res.overrides, axes[0], axes[1], title=title)
         else:
-            sweeps.sweep_heatmap(ax, vals, xs, ys, xlabel=axes[0], ylabel=axes[1], title=title,
-                          label="mean_censored (episodes)")
+            sweeps.sweep_heatmap(
+                ax, vals, xs, ys, xlabel=axes[0], ylabel=axes[1], title=title, label="mean_censored (episodes)"
+            )
         written.append(_save(fig, out_dir / f"{name}_heatmap.png", dpi))
     order = ranked(res)
     pick = [order[0]] if len(order) == 1 else [order[0], order[-1]]
-    labels = [("best" if j == 0 else "worst") + f" #{i}: "
-              + (", ".join(f"{k}={value_text(v)}" for k, v in res.overrides[i].items()) or name)
-              for j, i in enumerate(pick)]
+    labels = [
+        ("best" if j == 0 else "worst")
+        + f" #{i}: "
+        + (", ".join(f"{k}={value_text(v)}" for k, v in res.overrides[i].items()) or name)
+        for j, i in enumerate(pick)
+    ]
     fig = Figure(figsize=(9.6, 3.6), layout="constrained")
     FigureCanvasAgg(fig)
-    sweeps.sweep_curves((fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)), res.arrays["steps"][pick],
-                 res.arrays["success"][pick], labels)
+    sweeps.sweep_curves(
+        (fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)),
+        res.arrays["steps"][pick],
+        res.arrays["success"][pick],
+        labels,
+    )
     fig.suptitle(f"{name} ({cfg['robot']['name']}): learning curves", fontsize=9)
     written.append(_save(fig, out_dir / f"{name}_curves.png", dpi))
     return written

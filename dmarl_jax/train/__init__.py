@@ -9,5 +9,13 @@ from dmarl_jax.train.lanes import make_train, make_train_batch
 from dmarl_jax.train.run import GOAL_DRAW, draw_words
 from dmarl_jax.train.spec import Params, RunState, TrainResult, TrainSpec
 
-__all__ = ["GOAL_DRAW", "Params", "RunState", "TrainResult", "TrainSpec", "draw_words", "make_train",
-           "make_train_batch"]
+__all__ = [
+    "GOAL_DRAW",
+    "Params",
+    "RunState",
+    "TrainResult",
+    "TrainSpec",
+    "draw_words",
+    "make_train",
+    "make_train_batch",
+]

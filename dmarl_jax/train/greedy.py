@@ -67,8 +67,9 @@ def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
 
     def reach(q_tables, params: EnvParams, goal, q0, key) -> Reach:
         tables = env.trig_tables(params) if env.rotated else None
-        state = EnvState(q=q0, goal=goal, t=jnp.zeros((), jnp.int32),
-                         trig=None if tables is None else joint_trig(params.robot, q0))
+        state = EnvState(
+            q=q0, goal=goal, t=jnp.zeros((), jnp.int32), trig=None if tables is None else joint_trig(params.robot, q0)
+        )
         ev = env.evaluate(state, params)
         path = jnp.full((L + 1 if record else 0, J), jnp.nan, jnp.float32)
         if record:
@@ -89,7 +90,8 @@ def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
 
         # A goal already within the tolerance at the start needs no step.
         st, _, dist, success, path = jax.lax.while_loop(
-            cond, body, (state, ev.obs, ev.distance, ev.distance <= params.tolerance, path))
+            cond, body, (state, ev.obs, ev.distance, ev.distance <= params.tolerance, path)
+        )
         return Reach(steps=st.t, success=success, final_distance=dist, q_final=st.q, path=path)
 
     return reach
@@ -104,8 +106,9 @@ def sample_goals(spec: TrainSpec, params: EnvParams, key, n: int) -> jnp.ndarray
 _JITTED: dict = {}
 
 
-def rollouts(spec: TrainSpec, tie_break: str = "first", record: bool = False, chained: bool = False,
-             over_tables: bool = False):
+def rollouts(
+    spec: TrainSpec, tie_break: str = "first", record: bool = False, chained: bool = False, over_tables: bool = False
+):
     """The jitted ``fn(q_tables, params, goals [G, 3], q0, keys [G]) -> Reach``.
 
     ``chained=False``: every goal independently from its own start pose
@@ -120,12 +123,15 @@ def rollouts(spec: TrainSpec, tie_break: str = "first", record: bool = False, ch
         if not chained:
             fn = jax.vmap(reach, in_axes=(None, None, 0, 0, 0))
         else:
+
             def fn(q_tables, params, goals, q0, keys):
                 def one(q, xs):
                     goal, key = xs
                     out = reach(q_tables, params, goal, q, key)
                     return out.q_final, out
+
                 return jax.lax.scan(one, q0, (goals, keys))[1]
+
         if over_tables:
             fn = jax.vmap(fn, in_axes=(0, None, None, None, None))
         _JITTED[cache_key] = jax.jit(fn)

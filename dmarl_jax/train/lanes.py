@@ -23,8 +23,12 @@ _LANES_LAST = ("env", "obs", "act")
 
 def _get_lane(st: RunState, lane) -> RunState:
     """One run's state out of the batched loop's layout."""
-    return RunState(**{f: jax.tree.map((lambda x: x[..., lane]) if f in _LANES_LAST else (lambda x: x[lane]),
-                                       getattr(st, f)) for f in RunState._fields})
+    return RunState(
+        **{
+            f: jax.tree.map((lambda x: x[..., lane]) if f in _LANES_LAST else (lambda x: x[lane]), getattr(st, f))
+            for f in RunState._fields
+        }
+    )
 
 
 def make_lane_step(spec: TrainSpec):
@@ -131,8 +135,11 @@ def make_train_batch(spec: TrainSpec, lanes: int | Literal["auto"] | None = "aut
         # differently, see train_batch).
         tables = jax.vmap(lambda k, p: episode_tables(spec, k, p))(keys, params)
         first = lambda tree, i: jax.tree.map(lambda x: x[i], tree)
-        st = lanes_layout(jax.vmap(lambda k, p, t: initial_state(spec, k, p, t))(
-            keys[:L], first(params, slice(0, L)), first(tables, slice(0, L))))
+        st = lanes_layout(
+            jax.vmap(lambda k, p, t: initial_state(spec, k, p, t))(
+                keys[:L], first(params, slice(0, L)), first(tables, slice(0, L))
+            )
+        )
         params_t = params_layout(first(params, slice(0, L)))
         template = result(spec, _get_lane(st, 0))
         out = jax.tree.map(lambda x: jnp.zeros((N,) + x.shape, x.dtype), template)
@@ -140,6 +147,7 @@ def make_train_batch(spec: TrainSpec, lanes: int | Literal["auto"] | None = "aut
         def run_until_a_run_finishes(st, params_t, lane_run):
             def busy(s):
                 return ~jnp.any((s.ep >= K) & (lane_run >= 0)) & jnp.any(s.ep < K)
+
             return jax.lax.while_loop(busy, lambda s: step(s, params_t), st)
 
         def body(c):
@@ -160,17 +168,26 @@ def make_train_batch(spec: TrainSpec, lanes: int | Literal["auto"] | None = "aut
             new = initial_state(spec, keys[nr], p_new, first(tables, nr))
             pick = lambda a, b: jnp.where(refill, a, b)
             new = jax.tree.map(pick, new, here)
-            st = RunState(**{
-                f: (jax.tree.map(lambda x, v: x.at[..., lane].set(v), getattr(st, f), getattr(new, f))
-                    if f in _LANES_LAST else jax.tree.map(lambda x, v: x.at[lane].set(v), getattr(st, f),
-                                                          getattr(new, f)))
-                for f in RunState._fields})
-            params_t = jax.tree.map(lambda x, v: x.at[..., lane].set(pick(v, x[..., lane])),
-                                    params_t, p_new)
-            lane_run = lane_run.at[lane].set(
-                jnp.where(any_finished, jnp.where(refill, nr, -1), lane_run[lane]))
-            return (st, params_t, lane_run, next_run + refill.astype(jnp.int32),
-                    done + any_finished.astype(jnp.int32), out)
+            st = RunState(
+                **{
+                    f: (
+                        jax.tree.map(lambda x, v: x.at[..., lane].set(v), getattr(st, f), getattr(new, f))
+                        if f in _LANES_LAST
+                        else jax.tree.map(lambda x, v: x.at[lane].set(v), getattr(st, f), getattr(new, f))
+                    )
+                    for f in RunState._fields
+                }
+            )
+            params_t = jax.tree.map(lambda x, v: x.at[..., lane].set(pick(v, x[..., lane])), params_t, p_new)
+            lane_run = lane_run.at[lane].set(jnp.where(any_finished, jnp.where(refill, nr, -1), lane_run[lane]))
+            return (
+                st,
+                params_t,
+                lane_run,
+                next_run + refill.astype(jnp.int32),
+                done + any_finished.astype(jnp.int32),
+                out,
+            )
 
         carry = (st, params_t, jnp.arange(L, dtype=jnp.int32), jnp.int32(L), jnp.int32(0), out)
         return jax.lax.while_loop(lambda c: c[4] < N, body, carry)[5]

@@ -56,11 +56,12 @@ def episode_tables(spec: TrainSpec, key, params: Params):
     before its loop."""
     ap, K = params.agent, spec.episodes
     env = ReachEnv(spec.env)
-    return (episode_goals(spec, key, params),
-            _schedule(spec.epsilon_schedule, schedules.exponential(ap.epsilon, ap.epsilon_decay,
-                                                                   ap.epsilon_min), K),
-            _schedule(spec.alpha_schedule, schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min), K),
-            env.trig_tables(params.env) if env.rotated else None)
+    return (
+        episode_goals(spec, key, params),
+        _schedule(spec.epsilon_schedule, schedules.exponential(ap.epsilon, ap.epsilon_decay, ap.epsilon_min), K),
+        _schedule(spec.alpha_schedule, schedules.exponential(ap.alpha, ap.alpha_decay, ap.alpha_min), K),
+        env.trig_tables(params.env) if env.rotated else None,
+    )
 
 
 def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
@@ -72,18 +73,24 @@ def initial_state(spec: TrainSpec, key, params: Params, tables) -> RunState:
     episodes = jnp.concatenate([goals, epsilon[:, None], alpha[:, None]], axis=-1)
     init_extra = spec.learner.init_extra
     return RunState(
-        key=key, n=jnp.zeros((), jnp.int32), fresh=jnp.ones((), bool),
-        env=EnvState(q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32),
-                     trig=None if trig is None else trig.home),
+        key=key,
+        n=jnp.zeros((), jnp.int32),
+        fresh=jnp.ones((), bool),
+        env=EnvState(
+            q=params.env.robot.home, goal=goals[0], t=jnp.zeros((), jnp.int32), trig=None if trig is None else trig.home
+        ),
         trig=trig,
-        obs=jnp.zeros((N,), jnp.int32), act=jnp.zeros((N,), jnp.int32),
-        ep=jnp.zeros((), jnp.int32), ret=jnp.zeros((), jnp.float32),
+        obs=jnp.zeros((N,), jnp.int32),
+        act=jnp.zeros((N,), jnp.int32),
+        ep=jnp.zeros((), jnp.int32),
+        ret=jnp.zeros((), jnp.float32),
         q=jnp.full((N, S, A), params.agent.q_init, jnp.float32),
         # Only the learners and options that use them carry these.
-        extra=(init_extra((N, S, A), params.agent) if init_extra is not None
-               else jnp.zeros((0,), jnp.float32)),
+        extra=(init_extra((N, S, A), params.agent) if init_extra is not None else jnp.zeros((0,), jnp.float32)),
         d_prev=jnp.zeros((1 if spec.shaping else 0,), jnp.float32),
-        episodes=episodes, logs=jnp.zeros((K, 4), jnp.float32), start_distance=jnp.zeros((K,), jnp.float32),
+        episodes=episodes,
+        logs=jnp.zeros((K, 4), jnp.float32),
+        start_distance=jnp.zeros((K,), jnp.float32),
         trace_q=jnp.full((n_trace, spec.env.max_steps + 1, J), jnp.nan, jnp.float32),
         trace_goal=jnp.full((n_trace, 3), jnp.nan, jnp.float32),
     )
@@ -125,7 +132,8 @@ def make_step(spec: TrainSpec):
 
         # The env's step, or (fresh) the start of episode ep towards its goal.
         obs_env, env_new, r, reached, truncated, info = env.autostep(
-            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, episode[:3], st.trig)
+            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, episode[:3], st.trig
+        )
         dist = info["distance"]
         term = reached & active
         trunc = truncated & active
@@ -146,12 +154,12 @@ def make_step(spec: TrainSpec):
         gamma = params.agent.gamma
         discount = gamma if spec.bootstrap_terminal else jnp.where(term, 0.0, gamma)
         delta = jax.vmap(lambda q_a, row, a: td_error(learner, q_a, r, discount, row, a, eps, tie_break))(
-            q_sa, rows, act_new)
+            q_sa, rows, act_new
+        )
         s_idx = jnp.where(is_step, st.obs, S)  # out of bounds: dropped
         u = uniforms_from_bits(words[W:]) if learner.uniforms else None
         extra_sa = st.extra[agent_ids, st.obs, st.act] if learner.init_extra is not None else None
-        inc, extra_new = jax.vmap(lambda d, e, x: learner.update(d, alpha, e, x, params.agent))(
-            delta, extra_sa, u)
+        inc, extra_new = jax.vmap(lambda d, e, x: learner.update(d, alpha, e, x, params.agent))(delta, extra_sa, u)
         q = st.q.at[agent_ids, s_idx, st.act].add(inc, mode="drop")
         extra = st.extra
         if extra_sa is not None:
@@ -162,9 +170,9 @@ def make_step(spec: TrainSpec):
         ret = st.ret + jnp.where(is_step, r, 0.0)
         log_idx = jnp.where(ended, st.ep, K)
         logs = st.logs.at[log_idx].set(
-            jnp.stack([env_new.t.astype(jnp.float32), term.astype(jnp.float32), ret, dist]), mode="drop")
-        start_distance = st.start_distance.at[jnp.where(active & fresh, st.ep, K)].set(
-            dist, mode="drop")
+            jnp.stack([env_new.t.astype(jnp.float32), term.astype(jnp.float32), ret, dist]), mode="drop"
+        )
+        start_distance = st.start_distance.at[jnp.where(active & fresh, st.ep, K)].set(dist, mode="drop")
 
         trace_q, trace_goal = st.trace_q, st.trace_goal
         if n_trace:
@@ -181,10 +189,13 @@ def make_step(spec: TrainSpec):
             act=keep(act_new, st.act),
             ep=st.ep + ended.astype(jnp.int32),
             ret=keep(jnp.where(ended, 0.0, ret), st.ret),
-            q=q, extra=extra,
+            q=q,
+            extra=extra,
             d_prev=keep(jnp.reshape(dist, (1,)), st.d_prev) if spec.shaping else st.d_prev,
-            logs=logs, start_distance=start_distance,
-            trace_q=trace_q, trace_goal=trace_goal,
+            logs=logs,
+            start_distance=start_distance,
+            trace_q=trace_q,
+            trace_goal=trace_goal,
         )
 
     return step
@@ -195,8 +206,13 @@ def result(spec: TrainSpec, st: RunState) -> TrainResult:
     q = st.q if spec.return_q else jnp.zeros(st.q.shape[:-3] + (0,), jnp.float32)
     steps = st.logs[..., 0].astype(jnp.int32)
     return TrainResult(
-        steps=steps, success=st.logs[..., 1] > 0, returns=st.logs[..., 2],
-        final_distance=st.logs[..., 3], start_distance=st.start_distance,
-        total_steps=jnp.sum(steps, axis=-1), q_tables=q, trace_q=st.trace_q,
+        steps=steps,
+        success=st.logs[..., 1] > 0,
+        returns=st.logs[..., 2],
+        final_distance=st.logs[..., 3],
+        start_distance=st.start_distance,
+        total_steps=jnp.sum(steps, axis=-1),
+        q_tables=q,
+        trace_q=st.trace_q,
         trace_goal=st.trace_goal,
     )

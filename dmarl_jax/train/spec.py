@@ -66,11 +66,14 @@ class TrainSpec:
 
     def __post_init__(self):
         if not isinstance(self.learner, Learner):
-            raise TypeError(f"TrainSpec.learner must be a Learner (dmarl_jax.agents.learners.get(name)), "
-                            f"got {self.learner!r}")
+            raise TypeError(
+                f"TrainSpec.learner must be a Learner (dmarl_jax.agents.learners.get(name)), got {self.learner!r}"
+            )
         if not isinstance(self.architecture, Architecture):
-            raise TypeError(f"TrainSpec.architecture must be an Architecture "
-                            f"(dmarl_jax.agents.architectures.get(name)), got {self.architecture!r}")
+            raise TypeError(
+                f"TrainSpec.architecture must be an Architecture "
+                f"(dmarl_jax.agents.architectures.get(name)), got {self.architecture!r}"
+            )
         if self.tie_break not in TIE_BREAKS:
             raise ValueError(f"TrainSpec.tie_break must be one of {TIE_BREAKS}, got {self.tie_break!r}")
         if int(self.episodes) < 1:
@@ -169,8 +172,10 @@ def _leaves(expected, given, path: str):
         yield path, expected, given
         return
     if type(given) is not type(expected):
-        raise ValueError(f"{path} must be of type {type(expected).__name__} (as dmarl_jax.config.params builds "
-                         f"it), got {type(given).__name__}")
+        raise ValueError(
+            f"{path} must be of type {type(expected).__name__} (as dmarl_jax.config.params builds "
+            f"it), got {type(given).__name__}"
+        )
     for f in expected._fields:
         yield from _leaves(getattr(expected, f), getattr(given, f), f"{path}.{f}")
 
@@ -203,8 +208,10 @@ def key_batch(keys, batch: bool) -> int:
     run_shape = shape if typed else shape[:-1]
     if len(run_shape) != (1 if batch else 0):
         want = "a batch of keys, shape (B,)" if batch else "one key, shape ()"
-        raise ValueError(f"keys have shape {shape}{'' if typed else ' (raw key data)'}, the call needs {want} "
-                         f"(jax.random.key; raw key data has one more trailing axis)")
+        raise ValueError(
+            f"keys have shape {shape}{'' if typed else ' (raw key data)'}, the call needs {want} "
+            f"(jax.random.key; raw key data has one more trailing axis)"
+        )
     return int(run_shape[0]) if batch else 1
 
 

@@ -78,8 +78,9 @@ def test_row_readers_equal_gathers_and_reductions():
         act = rng.integers(0, n_actions, size=64).astype(np.int32)
         picked = np.asarray(jax.jit(sel.action_value)(jnp.asarray(rows), jnp.asarray(act)))
         np.testing.assert_array_equal(picked, rows[np.arange(64), act])
-        np.testing.assert_array_equal(np.asarray(jax.jit(sel.row_max)(jnp.asarray(rows))),
-                                      np.asarray(jnp.max(jnp.asarray(rows), axis=-1)))
+        np.testing.assert_array_equal(
+            np.asarray(jax.jit(sel.row_max)(jnp.asarray(rows))), np.asarray(jnp.max(jnp.asarray(rows), axis=-1))
+        )
 
 
 def test_kth_true():

@@ -13,8 +13,16 @@ WRAPS = [pytest.param(lambda f: f, id="nojit"), pytest.param(jax.jit, id="jit")]
 
 def delta(name, q_sa, r, discount, q_t, a_t, epsilon=0.0, tie_break="random", wrap=lambda f: f):
     fn = wrap(lambda *a: td.td_error(learners.get(name), *a, tie_break=tie_break))
-    return float(fn(jnp.float32(q_sa), jnp.float32(r), jnp.float32(discount), jnp.asarray(q_t, jnp.float32),
-                    jnp.int32(a_t), jnp.float32(epsilon)))
+    return float(
+        fn(
+            jnp.float32(q_sa),
+            jnp.float32(r),
+            jnp.float32(discount),
+            jnp.asarray(q_t, jnp.float32),
+            jnp.int32(a_t),
+            jnp.float32(epsilon),
+        )
+    )
 
 
 @pytest.mark.parametrize("wrap", WRAPS)
@@ -56,8 +64,9 @@ def test_one_update_of_one_table_hand_computed():
     """Q(s,a) += alpha [r + gamma Q(s',a') - Q(s,a)] on a 2-state table."""
     table = jnp.asarray([[0.0, 1.0], [2.0, -1.0]])
     sarsa = learners.get("sarsa")
-    d = td.td_error(sarsa, table[0, 1], jnp.float32(0.5), jnp.float32(0.9), table[1], jnp.int32(0),
-                    jnp.float32(0.0))  # 0.5 + 0.9 * 2 - 1 = 1.3
+    d = td.td_error(
+        sarsa, table[0, 1], jnp.float32(0.5), jnp.float32(0.9), table[1], jnp.int32(0), jnp.float32(0.0)
+    )  # 0.5 + 0.9 * 2 - 1 = 1.3
     inc, _ = sarsa.update(d, jnp.float32(0.1), None, None, None)
     new = table.at[0, 1].add(inc)
     np.testing.assert_allclose(np.asarray(new), [[0.0, 1.13], [2.0, -1.0]], rtol=1e-6)
@@ -66,8 +75,6 @@ def test_one_update_of_one_table_hand_computed():
 def test_shapes_are_checked_at_trace_time():
     sarsa = learners.get("sarsa")
     with pytest.raises(AssertionError):  # q_t must be a row [A], not a scalar
-        td.td_error(sarsa, jnp.float32(0), jnp.float32(0), jnp.float32(1), jnp.float32(0), jnp.int32(0),
-                    jnp.float32(0))
+        td.td_error(sarsa, jnp.float32(0), jnp.float32(0), jnp.float32(1), jnp.float32(0), jnp.int32(0), jnp.float32(0))
     with pytest.raises(AssertionError):  # the taken action's value must be a scalar
-        td.td_error(sarsa, jnp.zeros(3), jnp.float32(0), jnp.float32(1), jnp.zeros(3), jnp.int32(0),
-                    jnp.float32(0))
+        td.td_error(sarsa, jnp.zeros(3), jnp.float32(0), jnp.float32(1), jnp.zeros(3), jnp.int32(0), jnp.float32(0))

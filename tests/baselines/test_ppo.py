@@ -19,8 +19,16 @@ def test_gae_against_a_numpy_loop():
     reward, value = rng.normal(size=(S, N)), rng.normal(size=(S, N))
     done = (rng.random((S, N)) < 0.3).astype(np.float32)
     last = rng.normal(size=N)
-    traj = ppo.Transition(obs=None, action=None, log_prob=None, value=jnp.asarray(value, jnp.float32),
-                          reward=jnp.asarray(reward, jnp.float32), done=jnp.asarray(done), success=None, length=None)
+    traj = ppo.Transition(
+        obs=None,
+        action=None,
+        log_prob=None,
+        value=jnp.asarray(value, jnp.float32),
+        reward=jnp.asarray(reward, jnp.float32),
+        done=jnp.asarray(done),
+        success=None,
+        length=None,
+    )
     adv, target = ppo.gae(traj, jnp.asarray(last, jnp.float32), gamma, lam)
     want = np.zeros((S, N))
     running, next_value = np.zeros(N), last
@@ -39,8 +47,9 @@ def test_the_factored_policy_sums_its_heads():
     p = np.exp(logits) / np.exp(logits).sum(-1, keepdims=True)
     want_logp = np.log(p[np.arange(4)[:, None], np.arange(3)[None], actions]).sum(-1)
     want_ent = -(p * np.log(p)).sum(-1).sum(-1)
-    np.testing.assert_allclose(np.asarray(ppo.log_prob(jnp.asarray(logits), jnp.asarray(actions))), want_logp,
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        np.asarray(ppo.log_prob(jnp.asarray(logits), jnp.asarray(actions))), want_logp, rtol=1e-5
+    )
     np.testing.assert_allclose(np.asarray(ppo.entropy(jnp.asarray(logits))), want_ent, rtol=1e-5)
 
 
@@ -61,7 +70,7 @@ def test_episodes_are_ordered_by_the_step_they_ended_then_by_env():
     done = np.array([[[[False, True], [False, False], [True, True]]]])
     success = np.array([[[[False, True], [False, False], [False, True]]]])
     length = np.array([[[[0, 5], [0, 0], [9, 2]]]])
-    (s, lengths, e), = ppo.episodes({"done": done, "success": success, "length": length}, cfg)
+    ((s, lengths, e),) = ppo.episodes({"done": done, "success": success, "length": length}, cfg)
     np.testing.assert_array_equal(s, [True, False, True])
     np.testing.assert_array_equal(lengths, [5, 9, 2])
     np.testing.assert_array_equal(e, [2, 6, 6])
@@ -83,9 +92,17 @@ def test_scores_of_hand_made_runs():
     np.testing.assert_array_equal(tab[1][2], np.cumsum(steps))
 
 
-@pytest.mark.parametrize("change, field", [({"lr": -1.0}, "lr"), ({"gamma": 1.5}, "gamma"),
-                                            ({"num_envs": 0}, "num_envs"), ({"num_minibatches": 3}, "num_minibatches"),
-                                            ({"total_steps": 10}, "total_steps"), ({"symlog": 1}, "symlog")])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"lr": -1.0}, "lr"),
+        ({"gamma": 1.5}, "gamma"),
+        ({"num_envs": 0}, "num_envs"),
+        ({"num_minibatches": 3}, "num_minibatches"),
+        ({"total_steps": 10}, "total_steps"),
+        ({"symlog": 1}, "symlog"),
+    ],
+)
 def test_bad_hyperparameters_name_their_field(change, field):
     with pytest.raises(ValueError, match=f"PPOConfig.{field}"):
         ppo.PPOConfig().replace(**change)
@@ -104,8 +121,7 @@ TINY = ppo.PPOConfig(num_envs=4, num_steps=8, total_steps=4 * 8 * 6, num_minibat
 
 @pytest.fixture(scope="module")
 def tiny():
-    env, p = dmarl_jax.make("paper_planar", observation={"kind": "continuous"},
-                            env={"max_steps": 10, "tolerance": 4.0})
+    env, p = dmarl_jax.make("paper_planar", observation={"kind": "continuous"}, env={"max_steps": 10, "tolerance": 4.0})
     train = jax.jit(jax.vmap(ppo.make_train(env, p, TINY)))
     keys = jnp.stack([jax.random.key(s) for s in (0, 1, 0)])
     return env, p, train, jax.tree.map(np.asarray, train(keys))
@@ -141,8 +157,7 @@ def test_a_seed_alone_runs_as_in_the_batch(tiny):
 def test_ppo_learns_to_reach_a_wide_goal():
     """With a 4-unit tolerance and 40 steps, the success rate of the last
     quarter of each seed's episodes beats the first quarter's."""
-    env, p = dmarl_jax.make("paper_planar", observation={"kind": "continuous"},
-                            env={"max_steps": 40, "tolerance": 4.0})
+    env, p = dmarl_jax.make("paper_planar", observation={"kind": "continuous"}, env={"max_steps": 40, "tolerance": 4.0})
     cfg = ppo.PPOConfig(total_steps=30_000, lr=1e-3, ent_coef=0.01, gamma=0.95, reward_scale=0.02, symlog=True)
     out = jax.jit(jax.vmap(ppo.make_train(env, p, cfg)))(jnp.stack([jax.random.key(s) for s in range(2)]))
     for success, _, _ in ppo.episodes(jax.tree.map(np.asarray, out), cfg):

@@ -11,10 +11,17 @@ from dmarl_jax.baselines.ppo.tuned import TUNED
 from dmarl_jax.engine import store
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["--set", "lrr=1"], "FIELD one of"), (["--set", "lr=-1"], "PPOConfig.lr"),
-    (["--set", "anneal_lr=maybe"], "true or false"), (["--config", "no_such_config"], "no_such_config"),
-    (["--seeds", "0"], "--seeds"), (["--set", "num_envs=2.5"], "num_envs")])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--set", "lrr=1"], "FIELD one of"),
+        (["--set", "lr=-1"], "PPOConfig.lr"),
+        (["--set", "anneal_lr=maybe"], "true or false"),
+        (["--config", "no_such_config"], "no_such_config"),
+        (["--seeds", "0"], "--seeds"),
+        (["--set", "num_envs=2.5"], "num_envs"),
+    ],
+)
 def test_bad_arguments_are_one_line_and_exit_2(argv, words, capsys, tmp_path):
     assert main(argv + ["--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
@@ -43,9 +50,22 @@ def test_a_tiny_run_writes_what_it_prints(capsys, tmp_path):
     cfg["env"]["max_steps"] = 20
     (tmp_path / "short.toml").write_text(C.dumps(cfg))
     out = tmp_path / "ppo"
-    argv = ["--config", str(tmp_path / "short.toml"), "--seeds", "2", "--seed", "5", "--total-steps", "1024",
-            "--set", "num_envs=4",
-            "--set", "num_steps=16", "--out", str(out)]
+    argv = [
+        "--config",
+        str(tmp_path / "short.toml"),
+        "--seeds",
+        "2",
+        "--seed",
+        "5",
+        "--total-steps",
+        "1024",
+        "--set",
+        "num_envs=4",
+        "--set",
+        "num_steps=16",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "2 seeds x 1,024 env steps" in printed and "converged" in printed

@@ -19,10 +19,20 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def small_cfg(**sections):
-    raw = {"experiment": {"name": "ctl", "seed": 0, "restarts": 6, "episodes": 40},
-           "env": {"max_steps": 300, "tolerance": 1.0, "goal": "annulus", "goal_r_low": 8.98,
-                   "goal_r_high": 23.375, "first_quadrant": True, "goal_z": 0.0},
-           "actions": {"step": 0.02}, "agent": {"alpha": 0.3, "gamma": 0.9, "epsilon": 0.01}}
+    raw = {
+        "experiment": {"name": "ctl", "seed": 0, "restarts": 6, "episodes": 40},
+        "env": {
+            "max_steps": 300,
+            "tolerance": 1.0,
+            "goal": "annulus",
+            "goal_r_low": 8.98,
+            "goal_r_high": 23.375,
+            "first_quadrant": True,
+            "goal_z": 0.0,
+        },
+        "actions": {"step": 0.02},
+        "agent": {"alpha": 0.3, "gamma": 0.9, "epsilon": 0.01},
+    }
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     return C.validate(raw)
@@ -30,8 +40,14 @@ def small_cfg(**sections):
 
 def run_cli(*args):
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    return subprocess.run([sys.executable, "-m", "dmarl_jax.control", *args], capture_output=True, text=True,
-                          cwd=ROOT, env=env, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "dmarl_jax.control", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=300,
+    )
 
 
 def report_lines(text):
@@ -43,8 +59,22 @@ def test_cli_trains_saves_animates_and_loads(tmp_path, capsys):
     cfg_path = tmp_path / "ctl.toml"
     cfg_path.write_text(C.dumps(small_cfg()))
     saved, gif = tmp_path / "ctl.npz", tmp_path / "arm.gif"
-    p = run_cli("--config", str(cfg_path), "--set", "experiment.restarts=1", "--goals", "40",
-                "--save", str(saved), "--gif", str(gif), "--gif-goals", "1", "--gif-frames", "4")
+    p = run_cli(
+        "--config",
+        str(cfg_path),
+        "--set",
+        "experiment.restarts=1",
+        "--goals",
+        "40",
+        "--save",
+        str(saved),
+        "--gif",
+        str(gif),
+        "--gif-goals",
+        "1",
+        "--gif-frames",
+        "4",
+    )
     assert p.returncode == 0, p.stderr
     assert "kept restart" in p.stdout and saved.is_file()
     lines = report_lines(p.stdout)
@@ -89,6 +119,7 @@ def cfg_file(tmp_path):
 @pytest.fixture
 def no_work(monkeypatch):
     """Training and rollouts fail the test: what is refused must be refused before them."""
+
     def work(*a, **k):
         raise AssertionError("the command started working before refusing")
 
@@ -123,11 +154,18 @@ def test_goals_beyond_the_memory_budget_are_refused_at_once(cfg_file, capsys, no
         ctl.check_goals(spec, most + 1, tables=2, episodes_per_goal=6)
 
 
-@pytest.mark.parametrize("flag,value,allowed", [("--gif-goals", "101", "1 to 100"), ("--gif-goals", "0", "1 to 100"),
-                                                ("--gif-frames", "1001", "1 to 1000"), ("--goals", "0", ">= 1"),
-                                                ("--seed", str(2**70), "0 to 4294967295"),
-                                                ("--seed", "-1", "0 to 4294967295"),
-                                                ("--seed", str(2**32), "0 to 4294967295")])
+@pytest.mark.parametrize(
+    "flag,value,allowed",
+    [
+        ("--gif-goals", "101", "1 to 100"),
+        ("--gif-goals", "0", "1 to 100"),
+        ("--gif-frames", "1001", "1 to 1000"),
+        ("--goals", "0", ">= 1"),
+        ("--seed", str(2**70), "0 to 4294967295"),
+        ("--seed", "-1", "0 to 4294967295"),
+        ("--seed", str(2**32), "0 to 4294967295"),
+    ],
+)
 def test_out_of_range_numbers_are_one_line(cfg_file, capsys, no_work, flag, value, allowed):
     assert control_cli.main(["--config", str(cfg_file), flag, value]) == 2
     one_error_line(capsys, flag, value, allowed)
@@ -152,13 +190,22 @@ def _long_name(folder):
 def test_unwritable_targets_are_refused_before_training(tmp_path, cfg_file, capsys, no_work, monkeypatch, flag, case):
     (tmp_path / "sub").mkdir()
     (tmp_path / "user.txt").write_text("mine")
-    target = {"folder": tmp_path / "sub", "missing folder": tmp_path / "none" / "x.out",
-              "long name": tmp_path / _long_name(tmp_path), "file above": tmp_path / "user.txt" / "x.out",
-              "no permission": tmp_path / "sub" / "x.out"}[case]
+    target = {
+        "folder": tmp_path / "sub",
+        "missing folder": tmp_path / "none" / "x.out",
+        "long name": tmp_path / _long_name(tmp_path),
+        "file above": tmp_path / "user.txt" / "x.out",
+        "no permission": tmp_path / "sub" / "x.out",
+    }[case]
     if case == "no permission":
         real = os.access
-        monkeypatch.setattr(os, "access", lambda p, m, *a, **k: not (m & os.W_OK and os.path.abspath(p) == str(
-            tmp_path / "sub")) and real(p, m, *a, **k))
+        monkeypatch.setattr(
+            os,
+            "access",
+            lambda p, m, *a, **k: (
+                not (m & os.W_OK and os.path.abspath(p) == str(tmp_path / "sub")) and real(p, m, *a, **k)
+            ),
+        )
     before = files(tmp_path)
     assert control_cli.main(["--config", str(cfg_file), *TINY, flag, str(target)]) == 2
     one_error_line(capsys, flag, target)
@@ -215,6 +262,7 @@ def test_ctrl_c_exits_130_with_one_line(cfg_file, capsys, monkeypatch):
 
 # -- the animation's mark ----------------------------------------------------------------
 
+
 def test_mark_gif_adds_a_comment_and_keeps_the_frames(tmp_path):
     from PIL import Image
 
@@ -256,9 +304,28 @@ def test_its_own_files_are_replaced_atomically(tmp_path, cfg_file, capsys):
     gif.write_bytes(control_cli.mark_gif(_user_gif(tmp_path / "old.gif").read_bytes()))
     (tmp_path / "old.gif").unlink()
     old_gif = gif.read_bytes()
-    assert control_cli.main(["--config", str(cfg_file), *TINY, "--set", "experiment.restarts=1", "--goals", "3",
-                             "--save", str(saved),
-                             "--gif", str(gif), "--gif-goals", "1", "--gif-frames", "3"]) == 0
+    assert (
+        control_cli.main(
+            [
+                "--config",
+                str(cfg_file),
+                *TINY,
+                "--set",
+                "experiment.restarts=1",
+                "--goals",
+                "3",
+                "--save",
+                str(saved),
+                "--gif",
+                str(gif),
+                "--gif-goals",
+                "1",
+                "--gif-frames",
+                "3",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.gif", "ctl.npz", "ctl.toml"]
     back = ctl.Controller.load(saved)

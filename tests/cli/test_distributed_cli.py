@@ -34,9 +34,26 @@ def free_port() -> int:
 
 def launch(i: int, n: int, port: int, out: Path, *extra, env_extra=None):
     env = dict(os.environ, JAX_PLATFORMS="cpu", **(env_extra or {}))
-    cmd = [sys.executable, "-m", "dmarl_jax.sweep", "--config", SMOKE, "--chunk-runs", "4", "--quiet",
-           "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", str(n),
-           "--process-id", str(i), "--out", str(out), *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "dmarl_jax.sweep",
+        "--config",
+        SMOKE,
+        "--chunk-runs",
+        "4",
+        "--quiet",
+        "--distributed",
+        "--coordinator",
+        f"127.0.0.1:{port}",
+        "--num-processes",
+        str(n),
+        "--process-id",
+        str(i),
+        "--out",
+        str(out),
+        *extra,
+    ]
     return subprocess.Popen(cmd, cwd=out.parent, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -91,8 +108,14 @@ def test_a_run_stopped_on_two_processes_resumes_on_one(tmp_path):
     finish(procs)
     saved = len(list(chunks.glob("*.npz")))
     assert 3 <= saved < 16 and not store.is_complete(out)
-    p = subprocess.run([sys.executable, "-m", "dmarl_jax.sweep", "--resume", str(out), "--quiet"], cwd=tmp_path,
-                       env=dict(os.environ, JAX_PLATFORMS="cpu"), capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-m", "dmarl_jax.sweep", "--resume", str(out), "--quiet"],
+        cwd=tmp_path,
+        env=dict(os.environ, JAX_PLATFORMS="cpu"),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     assert_same(store.load(out)["arrays"], one_process(*LONG))
 
@@ -101,8 +124,10 @@ def test_a_run_stopped_on_two_processes_resumes_on_one(tmp_path):
 def test_a_process_that_dies_stops_the_other_within_the_timeout(tmp_path):
     port = free_port()
     out = tmp_path / "out"
-    procs = [launch(0, 2, port, out, *LONG, "--timeout", "5"),
-             launch(1, 2, port, tmp_path / "other", *LONG, "--timeout", "5")]
+    procs = [
+        launch(0, 2, port, out, *LONG, "--timeout", "5"),
+        launch(1, 2, port, tmp_path / "other", *LONG, "--timeout", "5"),
+    ]
     end = time.monotonic() + 120
     while time.monotonic() < end and not (out / "chunks").is_dir():
         time.sleep(0.02)
@@ -117,20 +142,32 @@ def test_missing_or_inconsistent_settings_are_one_line_and_write_nothing(tmp_pat
     cases = [
         (["--distributed", "--coordinator", "127.0.0.1:1234"], {}, "--num-processes (or JAX_NUM_PROCESSES)"),
         (["--distributed"], {"JAX_COORDINATOR_ADDRESS": "127.0.0.1:1234"}, "missing"),
-        (["--distributed", "--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], {},
-         "HOST:PORT"),
-        (["--distributed", "--coordinator", "127.0.0.1:1234", "--num-processes", "2", "--process-id", "2"], {},
-         "process id 2 is not one of the 2 processes"),
+        (["--distributed", "--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], {}, "HOST:PORT"),
+        (
+            ["--distributed", "--coordinator", "127.0.0.1:1234", "--num-processes", "2", "--process-id", "2"],
+            {},
+            "process id 2 is not one of the 2 processes",
+        ),
         (["--coordinator", "127.0.0.1:1234"], {}, "applies to --distributed runs only"),
     ]
     for args, env, needle in cases:
         out = tmp_path / "never"
-        base = {k: v for k, v in os.environ.items()
-                if k not in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID")}
+        base = {
+            k: v
+            for k, v in os.environ.items()
+            if k not in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES", "JAX_PROCESS_ID")
+        }
         env = dict(base, JAX_PLATFORMS="cpu", **env)
-        p = subprocess.run([sys.executable, "-m", "dmarl_jax.sweep", "--config", SMOKE, "--out", str(out), *args],
-                           capture_output=True, text=True, env=env, timeout=120)
+        p = subprocess.run(
+            [sys.executable, "-m", "dmarl_jax.sweep", "--config", SMOKE, "--out", str(out), *args],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+        )
         lines = p.stderr.strip().splitlines()
-        assert p.returncode == 2 and len(lines) == 1 and needle in lines[0] and "Traceback" not in p.stderr, \
-            (args, p.stderr)
+        assert p.returncode == 2 and len(lines) == 1 and needle in lines[0] and "Traceback" not in p.stderr, (
+            args,
+            p.stderr,
+        )
         assert not out.exists()

@@ -65,10 +65,15 @@ def test_without_out_the_table_is_csv_on_stdout(finished, capsys):
         s, r, k = int(row["setting"]), int(row["restart"]), int(row["episode"])
         assert row["experiment"] == "smoke"
         assert int(row["steps"]) == steps[s, r, k] and (row["success"] == "True") == success[s, r, k]
-    assert [(int(x["setting"]), int(x["restart"]), int(x["episode"])) for x in rows] == \
-        [(s, r, k) for s in range(4) for r in range(2) for k in range(3)]
-    assert {(x["agent.alpha"], x["reward.n"]) for x in rows} == {("0.1", "1.0"), ("0.1", "2.0"), ("0.5", "1.0"),
-                                                                 ("0.5", "2.0")}
+    assert [(int(x["setting"]), int(x["restart"]), int(x["episode"])) for x in rows] == [
+        (s, r, k) for s in range(4) for r in range(2) for k in range(3)
+    ]
+    assert {(x["agent.alpha"], x["reward.n"]) for x in rows} == {
+        ("0.1", "1.0"),
+        ("0.1", "2.0"),
+        ("0.5", "1.0"),
+        ("0.5", "2.0"),
+    }
     assert captured.out == episodes.csv_text(episodes.episode_table(finished))
 
 
@@ -124,13 +129,16 @@ def test_a_file_the_library_did_not_write_is_left_as_it_is(finished, tmp_path, c
     one_error_line(capsys, "--out", "does not exist")
 
 
-@pytest.mark.parametrize("argv, names", [
-    (["--out", "e.txt"], ["--out e.txt", ".csv, .parquet"]),
-    (["--out", "e.csv", "--format", "parquet"], ["--out e.csv", "parquet"]),
-    (["--format", "xlsx"], ["--format", "csv", "parquet"]),
-    (["--format", "parquet"], ["--out FILE.parquet"]),
-    (["--colour", "red"], ["--colour"]),
-])
+@pytest.mark.parametrize(
+    "argv, names",
+    [
+        (["--out", "e.txt"], ["--out e.txt", ".csv, .parquet"]),
+        (["--out", "e.csv", "--format", "parquet"], ["--out e.csv", "parquet"]),
+        (["--format", "xlsx"], ["--format", "csv", "parquet"]),
+        (["--format", "parquet"], ["--out FILE.parquet"]),
+        (["--colour", "red"], ["--colour"]),
+    ],
+)
 def test_argument_errors_are_one_line(finished, capsys, argv, names):
     assert main(finished, *argv) == 2
     one_error_line(capsys, *names)
@@ -144,8 +152,9 @@ def test_a_damaged_or_unfinished_folder_is_one_line(results, tmp_path, capsys):
     assert main(results, "--out", target) == 2
     one_error_line(capsys, npz, "--resume")
     npz.write_bytes(data)
-    (results / "meta.json").write_text((results / "meta.json").read_text().replace('"complete": true',
-                                                                                 '"complete": false'))
+    (results / "meta.json").write_text(
+        (results / "meta.json").read_text().replace('"complete": true', '"complete": false')
+    )
     assert main(results) == 2
     one_error_line(capsys, results / "meta.json", "--resume")
     only = tmp_path / "only"
@@ -168,7 +177,13 @@ def test_ctrl_c_is_exit_130(finished, capsys, monkeypatch):
 def test_the_module_redirected_to_a_file(finished, tmp_path):
     target = tmp_path / "episodes.csv"
     with open(target, "w") as f:
-        done = subprocess.run([sys.executable, "-m", "dmarl_jax.export", str(finished)], stdout=f,
-                              stderr=subprocess.PIPE, text=True, timeout=120, check=False)
+        done = subprocess.run(
+            [sys.executable, "-m", "dmarl_jax.export", str(finished)],
+            stdout=f,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+            check=False,
+        )
     assert done.returncode == 0 and done.stderr == ""
     assert target.read_text() == episodes.csv_text(episodes.episode_table(finished))

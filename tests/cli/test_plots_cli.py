@@ -14,10 +14,22 @@ from dmarl_jax.engine.execute import ExperimentResult
 
 
 def tiny_cfg():
-    return C.validate({"experiment": {"name": "tiny_planar_3link", "restarts": 3, "episodes": 6},
-                       "env": {"max_steps": 30, "tolerance": 3.0, "goal": "annulus", "first_quadrant": True,
-                               "goal_r_low": 10.0, "goal_r_high": 20.0, "goal_z": 0.0},
-                       "actions": {"step": 0.05}, "agent": {"epsilon": 0.1}})
+    return C.validate(
+        {
+            "experiment": {"name": "tiny_planar_3link", "restarts": 3, "episodes": 6},
+            "env": {
+                "max_steps": 30,
+                "tolerance": 3.0,
+                "goal": "annulus",
+                "first_quadrant": True,
+                "goal_r_low": 10.0,
+                "goal_r_high": 20.0,
+                "goal_z": 0.0,
+            },
+            "actions": {"step": 0.05},
+            "agent": {"epsilon": 0.1},
+        }
+    )
 
 
 @pytest.mark.slow
@@ -32,14 +44,19 @@ def test_plots_cli_redraws_a_results_folder(tmp_path, capsys):
     assert experiments[0].arrays["steps"].shape == (1, 3, 6)
     assert plots_cli.main([str(out), "--out", str(tmp_path / "figs"), "--dpi", "50"]) == 0
     printed = capsys.readouterr().out.split()
-    assert [Path(p).name for p in printed] == ["tiny_planar_3link_curves.png", "tiny_planar_3link_learning_curve.png",
-                                               "tiny_planar_3link_trace.png", "tiny_planar_3link_convergence_hist.png"]
+    assert [Path(p).name for p in printed] == [
+        "tiny_planar_3link_curves.png",
+        "tiny_planar_3link_learning_curve.png",
+        "tiny_planar_3link_trace.png",
+        "tiny_planar_3link_convergence_hist.png",
+    ]
     # The same files the sweep wrote into its own plots/ folder.
     assert sorted(Path(p).name for p in printed) == sorted(p.name for p in (out / "plots").iterdir())
     assert plots_cli.main([str(tmp_path / "nothing")]) == 2
 
 
 # -- one-line errors, nothing written ----------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
@@ -109,14 +126,16 @@ def _experiment(**arrays):
 def test_check_arrays_names_what_the_figures_cannot_be_drawn_from():
     good = {"steps": np.full((1, 2, 3), 5), "success": np.ones((1, 2, 3), bool)}
     plots_cli.check_arrays(_experiment(**good), "run")
-    cases = [({"success": good["success"]}, "no tiny_planar_3link.steps array"),
-             ({"steps": good["steps"]}, "no tiny_planar_3link.success array"),
-             ({**good, "success": good["success"][:, :1]}, "must both be [1 settings, restarts, episodes]"),
-             ({"steps": np.ones((2, 2, 3)), "success": np.ones((2, 2, 3))}, "must both be [1 settings"),
-             ({"steps": good["steps"][0], "success": good["success"][0]}, "must both be"),
-             ({"steps": np.ones((1, 2, 0)), "success": np.ones((1, 2, 0), bool)}, "holds no episode"),
-             ({"steps": good["steps"].astype(str), "success": good["success"]}, "must be numbers"),
-             ({**good, "trace_q": np.zeros((1, 2, 4, 11, 3))}, "no tiny_planar_3link.trace_goal")]
+    cases = [
+        ({"success": good["success"]}, "no tiny_planar_3link.steps array"),
+        ({"steps": good["steps"]}, "no tiny_planar_3link.success array"),
+        ({**good, "success": good["success"][:, :1]}, "must both be [1 settings, restarts, episodes]"),
+        ({"steps": np.ones((2, 2, 3)), "success": np.ones((2, 2, 3))}, "must both be [1 settings"),
+        ({"steps": good["steps"][0], "success": good["success"][0]}, "must both be"),
+        ({"steps": np.ones((1, 2, 0)), "success": np.ones((1, 2, 0), bool)}, "holds no episode"),
+        ({"steps": good["steps"].astype(str), "success": good["success"]}, "must be numbers"),
+        ({**good, "trace_q": np.zeros((1, 2, 4, 11, 3))}, "no tiny_planar_3link.trace_goal"),
+    ]
     for arrays, match in cases:
         with pytest.raises(plots_cli.PlotsError) as err:
             plots_cli.check_arrays(_experiment(**arrays), "run")

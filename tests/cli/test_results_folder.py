@@ -121,6 +121,7 @@ def test_a_merged_folder_is_repaired_by_resume(tmp_path, finished, capsys):
 
 # -- the corruption suite -------------------------------------------------------
 
+
 def _truncate_random(path, rng):
     data = path.read_bytes()
     path.write_bytes(data[: int(rng.integers(0, len(data)))])
@@ -154,14 +155,24 @@ def _edit_in_place(path, rng):
     path.write_bytes(bytes(data))
 
 
-DAMAGES = {"truncated": _truncate_random, "cut at a line end": _truncate_line_end,
-           "another shape": _another_shape, "edited": _edit_in_place}
+DAMAGES = {
+    "truncated": _truncate_random,
+    "cut at a line end": _truncate_line_end,
+    "another shape": _another_shape,
+    "edited": _edit_in_place,
+}
 FINAL = ["summary.csv", "results.npz", "meta.json", "smoke.toml"]
 #: What --resume says of each damaged file.
-NAMED = {"summary.csv": "summary.csv", "results.npz": "results.npz", "meta.json": "meta.json",
-         "smoke.toml": "smoke.toml is missing or not the config the sweep saved", "manifest.json": "manifest.json",
-         "chunks/smoke-0-0.npz": "chunk smoke-0-0: ", "chunks/smoke-0-1.npz": "chunk smoke-0-1: ",
-         "chunks/SHA256SUMS": "chunk smoke-0-"}
+NAMED = {
+    "summary.csv": "summary.csv",
+    "results.npz": "results.npz",
+    "meta.json": "meta.json",
+    "smoke.toml": "smoke.toml is missing or not the config the sweep saved",
+    "manifest.json": "manifest.json",
+    "chunks/smoke-0-0.npz": "chunk smoke-0-0: ",
+    "chunks/smoke-0-1.npz": "chunk smoke-0-1: ",
+    "chunks/SHA256SUMS": "chunk smoke-0-",
+}
 WORKING = ["manifest.json", "chunks/smoke-0-0.npz", "chunks/smoke-0-1.npz", "chunks/SHA256SUMS"]
 
 
@@ -185,10 +196,10 @@ def test_a_damaged_finished_folder_is_named_and_resume_restores_it(tmp_path, fin
 
 
 @pytest.mark.parametrize("damage", DAMAGES)
-@pytest.mark.parametrize("name", ["meta.json", "smoke.toml", "manifest.json", "chunks/smoke-0-0.npz",
-                                  "chunks/SHA256SUMS"])
-def test_a_damaged_interrupted_folder_resumes_to_the_same_arrays(tmp_path, finished, interrupted, capsys, name,
-                                                                 damage):
+@pytest.mark.parametrize(
+    "name", ["meta.json", "smoke.toml", "manifest.json", "chunks/smoke-0-0.npz", "chunks/SHA256SUMS"]
+)
+def test_a_damaged_interrupted_folder_resumes_to_the_same_arrays(tmp_path, finished, interrupted, capsys, name, damage):
     out = tmp_path / "run"
     shutil.copytree(interrupted, out)
     rng = np.random.default_rng(zlib.crc32(f"{name} {damage} interrupted".encode()))
@@ -214,6 +225,7 @@ def test_a_folder_stopped_before_its_manifest_says_to_start_again(tmp_path, caps
 
 # -- interrupts -----------------------------------------------------------------------
 
+
 def _catches_sigint(pid: int) -> bool:
     try:
         status = Path(f"/proc/{pid}/status").read_text()
@@ -229,10 +241,29 @@ def test_ctrl_c_at_any_moment_stops_with_exit_130(tmp_path, delay):
     out = tmp_path / "run"
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     # Started in the background of a shell, where SIGINT is ignored by default.
-    cmd = [sys.executable, "-m", "dmarl_jax.sweep", "--config", str(SMOKE), "--set", "experiment.restarts=64",
-           "--set", "experiment.episodes=50", "--chunk-runs", "4", "--out", str(out), "--quiet"]
-    p = subprocess.Popen(["sh", "-c", "trap '' INT; exec \"$@\"", "sh", *cmd], env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "dmarl_jax.sweep",
+        "--config",
+        str(SMOKE),
+        "--set",
+        "experiment.restarts=64",
+        "--set",
+        "experiment.episodes=50",
+        "--chunk-runs",
+        "4",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    p = subprocess.Popen(
+        ["sh", "-c", "trap '' INT; exec \"$@\"", "sh", *cmd],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # Before the interpreter runs the command's first lines nothing can catch a signal; from then on
     # (Linux shows it in /proc: SIGINT, signal 2, in the caught mask) every moment counts.
     deadline = time.monotonic() + 30
@@ -250,12 +281,15 @@ def test_ctrl_c_at_any_moment_stops_with_exit_130(tmp_path, delay):
         assert "nothing was written" in err
 
 
-@pytest.mark.parametrize("argv", [
-    ["--resume", "{long}"],
-    ["--config", "{long}.toml", "--out", "{tmp}/out"],
-    ["--config", str(SMOKE), "--out", "{long}/out"],
-    ["--merge", "{long}", "--out", "{tmp}/out"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--resume", "{long}"],
+        ["--config", "{long}.toml", "--out", "{tmp}/out"],
+        ["--config", str(SMOKE), "--out", "{long}/out"],
+        ["--merge", "{long}", "--out", "{tmp}/out"],
+    ],
+)
 def test_a_name_longer_than_the_file_system_allows_is_one_line(tmp_path, capsys, argv):
     long = tmp_path / ("x" * 300)
     assert main(*[a.format(long=long, tmp=tmp_path) for a in argv]) == 2

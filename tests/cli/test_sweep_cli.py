@@ -27,15 +27,28 @@ def main(*argv):
 
 def run_cli(*args, cwd=None, env=None):
     env = dict(os.environ, JAX_PLATFORMS="cpu", **(env or {}))
-    return subprocess.run([sys.executable, "-m", "dmarl_jax.sweep", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd or ROOT, env=env, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "dmarl_jax.sweep", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd or ROOT,
+        env=env,
+        timeout=600,
+    )
 
 
 @pytest.mark.slow
 def test_cli_runs_smoke_config_and_writes_results(tmp_path):
     out = tmp_path / "out"
-    p = run_cli("--config", str(builtin_config_path("smoke.toml")), "--set", "experiment.restarts=3",
-                "--out", str(out), "--quiet")
+    p = run_cli(
+        "--config",
+        str(builtin_config_path("smoke.toml")),
+        "--set",
+        "experiment.restarts=3",
+        "--out",
+        str(out),
+        "--quiet",
+    )
     assert p.returncode == 0, p.stderr
     # --quiet: no progress bar and no status lines (a dependency's own
     # warnings may still reach stderr).
@@ -66,7 +79,7 @@ def test_cli_same_config_same_numbers(tmp_path):
 @pytest.mark.slow
 def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[agent]\nalpah = 0.3\n')
+    bad.write_text("[agent]\nalpah = 0.3\n")
     out = tmp_path / "never"
     p = run_cli("--config", str(bad), "--out", str(out))
     assert p.returncode == 2
@@ -74,8 +87,7 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "agent.alpah" in lines[0] and "did you mean 'alpha'" in lines[0]
     assert not out.exists()
-    p = run_cli("--config", str(builtin_config_path("smoke.toml")), "--set", "agent.alpha=-1",
-                "--out", str(out))
+    p = run_cli("--config", str(builtin_config_path("smoke.toml")), "--set", "agent.alpha=-1", "--out", str(out))
     assert p.returncode == 2 and "agent.alpha" in p.stderr and "(0, 1]" in p.stderr
     assert not out.exists()
 
@@ -85,9 +97,14 @@ def test_four_virtual_devices_give_the_results_of_one(tmp_path):
     out = tmp_path / "four"
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS="--xla_force_host_platform_device_count=4")
     # 6 runs per chunk on 4 devices: padded to 8, two per device.
-    p = subprocess.run([sys.executable, "-m", "dmarl_jax.sweep", "--config", SMOKE, "--out", str(out),
-                        "--quiet", "--chunk-runs", "6"], capture_output=True, text=True, cwd=ROOT, env=env,
-                       timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-m", "dmarl_jax.sweep", "--config", SMOKE, "--out", str(out), "--quiet", "--chunk-runs", "6"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     loaded = store.load(out)
     assert loaded["meta"]["environment"]["devices_used"] == [f"cpu:{i}" for i in range(4)]
@@ -111,8 +128,15 @@ def test_results_folder_and_resume_after_an_interruption(tmp_path, monkeypatch, 
     assert meta["compile_s"] >= 0 and meta["run_s"] > 0 and meta["experiments"][0]["run_steps"] > 0
     assert (full / "smoke.toml").is_file() and "restarts = 5" in (full / "smoke.toml").read_text()
     rows = loaded["summary"]
-    assert len(rows) == 4 and {"agent.alpha", "reward.n", "mean", "ci_low", "ci_high", "converged",
-                               "first_streak.mean"} <= set(rows[0])
+    assert len(rows) == 4 and {
+        "agent.alpha",
+        "reward.n",
+        "mean",
+        "ci_low",
+        "ci_high",
+        "converged",
+        "first_streak.mean",
+    } <= set(rows[0])
     assert loaded["arrays"]["smoke.steps"].shape == (4, 5, 5)
     for png in meta["plots"]:
         assert (full / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -166,8 +190,10 @@ def test_results_folder_and_resume_after_an_interruption(tmp_path, monkeypatch, 
 
 def test_set_overrides_reach_the_run(tmp_path, capsys):
     out = tmp_path / "set"
-    assert main("--config", SMOKE, "--set", "env.tolerance=3.5", "--set", "sweep.chunk_runs=4",
-                "--out", out, "--quiet") == 0
+    assert (
+        main("--config", SMOKE, "--set", "env.tolerance=3.5", "--set", "sweep.chunk_runs=4", "--out", out, "--quiet")
+        == 0
+    )
     assert "tolerance = 3.5" in (out / "smoke.toml").read_text()
     assert [g["chunk_runs"] for g in json.loads((out / "manifest.json").read_text())["experiments"][0]["groups"]] == [4]
     expected = execute.run_experiment(C.set_value(C.load(SMOKE), "env.tolerance", 3.5))
@@ -182,14 +208,17 @@ def test_set_overrides_reach_the_run(tmp_path, capsys):
     assert "agent.alpha" in err and "sweep varies" in err and not (tmp_path / "x").exists()
 
 
-@pytest.mark.parametrize("extra, needle", [
-    (["--max-hours", "1e-9"], "run-steps"),
-    (["--memory-gb", "1e-7"], "budget"),
-    (["--set", "sweep.chunk_runs=1"], "sweep.chunk_runs"),
-    (["--set", 'sweep.plot_axes=["agent.alpha", "agent.gamma"]'], "not swept"),
-    (["--devices", "64"], "--devices 64"),
-    (["--resume", "nowhere"], "manifest.json"),
-])
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--max-hours", "1e-9"], "run-steps"),
+        (["--memory-gb", "1e-7"], "budget"),
+        (["--set", "sweep.chunk_runs=1"], "sweep.chunk_runs"),
+        (["--set", 'sweep.plot_axes=["agent.alpha", "agent.gamma"]'], "not swept"),
+        (["--devices", "64"], "--devices 64"),
+        (["--resume", "nowhere"], "manifest.json"),
+    ],
+)
 def test_refused_before_any_work_in_one_line(tmp_path, capsys, extra, needle):
     out = tmp_path / "never"
     argv = ["--config", SMOKE, *extra] + ([] if "--resume" in extra else ["--out", out])
@@ -204,7 +233,6 @@ def test_bad_flags_are_one_line(capsys):
         main("--chunk-runs", "x")
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "--chunk-runs" in err and len(err.strip().splitlines()) == 1
-
 
 
 CLI_BAD = [
@@ -236,8 +264,12 @@ def test_cli_main_refuses_with_one_line_and_writes_nothing(tmp_path, capsys, tex
 def test_cli_missing_file_in_a_real_process(tmp_path):
     # One real process: the exit status, and no traceback on stderr.
     out = tmp_path / "results"
-    p = subprocess.run([sys.executable, "-m", "dmarl_jax.sweep", "--config", str(tmp_path / "nope.toml"),
-                        "--out", str(out)], capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [sys.executable, "-m", "dmarl_jax.sweep", "--config", str(tmp_path / "nope.toml"), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 2 and "Traceback" not in p.stderr
     line = p.stderr.strip()
     assert "\n" not in line and line.startswith(f"error: {tmp_path / 'nope.toml'}: no such config file; allowed: ")
@@ -261,8 +293,19 @@ def test_resume_repairs_a_damaged_results_file_and_chunk(tmp_path, capsys):
 
 def test_a_random_sweep_is_reproducible_seeded_and_resumable(tmp_path, monkeypatch, capsys):
     def random_sweep(seed):
-        return ["--config", SMOKE, "--set", 'sweep.random={"agent.alpha" = [0.05, 0.9]}',
-                "--set", "sweep.samples=5", "--set", f"sweep.sample_seed={seed}", "--chunk-runs", "4", "--quiet"]
+        return [
+            "--config",
+            SMOKE,
+            "--set",
+            'sweep.random={"agent.alpha" = [0.05, 0.9]}',
+            "--set",
+            "sweep.samples=5",
+            "--set",
+            f"sweep.sample_seed={seed}",
+            "--chunk-runs",
+            "4",
+            "--quiet",
+        ]
 
     assert main(*random_sweep(3), "--out", tmp_path / "a") == 0
     a = store.load(tmp_path / "a")
@@ -312,8 +355,10 @@ def test_io_failures_are_one_line_and_leave_a_resumable_folder(tmp_path, monkeyp
     assert len(list((out / "chunks").glob("*.npz"))) == 2 and not store.is_complete(out)
     monkeypatch.setattr(files, "atomic_save_npz", real)
     assert main("--resume", out, "--quiet") == 0
-    assert_same(store.load(out)["arrays"], {f"smoke.{k}": v for k, v in
-                                            execute.run_experiment(C.load(SMOKE), chunk_runs=4).arrays.items()})
+    assert_same(
+        store.load(out)["arrays"],
+        {f"smoke.{k}": v for k, v in execute.run_experiment(C.load(SMOKE), chunk_runs=4).arrays.items()},
+    )
     # A folder removed while the sweep runs stops it too (it is not created again).
     gone = tmp_path / "gone"
     removed = []
@@ -334,8 +379,10 @@ def test_io_failures_are_one_line_and_leave_a_resumable_folder(tmp_path, monkeyp
 def test_shards_merged_equal_one_sweep(tmp_path, capsys):
     assert main("--config", SMOKE, "--chunk-runs", "4", "--out", tmp_path / "whole", "--quiet") == 0
     for k in range(3):  # 4 settings in 3 shards: 2, 1 and 1 settings
-        assert main("--config", SMOKE, "--chunk-runs", "4", "--shard", f"{k}/3", "--out", tmp_path / f"s{k}",
-                    "--quiet") == 0
+        assert (
+            main("--config", SMOKE, "--chunk-runs", "4", "--shard", f"{k}/3", "--out", tmp_path / f"s{k}", "--quiet")
+            == 0
+        )
     assert len(store.load(tmp_path / "s0")["summary"]) == 2
     capsys.readouterr()
     # A shard resumes as itself; another --shard is refused.
@@ -343,8 +390,7 @@ def test_shards_merged_equal_one_sweep(tmp_path, capsys):
     assert "runs shard 1/3" in capsys.readouterr().err
     assert main("--merge", tmp_path / "s0", tmp_path / "s1", "--out", tmp_path / "m") == 2
     assert "each of 0/N to N-1/N once" in capsys.readouterr().err and not (tmp_path / "m").exists()
-    assert main("--merge", tmp_path / "s2", tmp_path / "s0", tmp_path / "s1", "--out", tmp_path / "m",
-                "--quiet") == 0
+    assert main("--merge", tmp_path / "s2", tmp_path / "s0", tmp_path / "s1", "--out", tmp_path / "m", "--quiet") == 0
     whole, merged = store.load(tmp_path / "whole"), store.load(tmp_path / "m")
     assert_same(merged["arrays"], whole["arrays"])
     assert (tmp_path / "m" / "summary.csv").read_bytes() == (tmp_path / "whole" / "summary.csv").read_bytes()

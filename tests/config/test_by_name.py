@@ -61,12 +61,16 @@ def test_an_unknown_name_is_one_line_listing_the_shipped_names(tmp_path, monkeyp
         C.load("paper_scra")
     text = str(err.value)
     assert "\n" not in text
-    assert text.startswith("paper_scra: no such config file, nor a shipped config of that name "
-                           "(did you mean 'paper_scara'?); allowed: ")
+    assert text.startswith(
+        "paper_scra: no such config file, nor a shipped config of that name (did you mean 'paper_scara'?); allowed: "
+    )
     assert text.endswith(", ".join(C.shipped()))
-    with pytest.raises(C.ConfigError, match=r"^nothing_like_it\.toml: no such config file, nor a shipped config "
-                                            r"of that name; allowed: a TOML file or a shipped config's name: "
-                                            r"ablation_best_planar, "):
+    with pytest.raises(
+        C.ConfigError,
+        match=r"^nothing_like_it\.toml: no such config file, nor a shipped config "
+        r"of that name; allowed: a TOML file or a shipped config's name: "
+        r"ablation_best_planar, ",
+    ):
         C.load("nothing_like_it.toml")
     with pytest.raises(C.ConfigError, match=r"^an empty config name; allowed: "):
         C.load("")
@@ -74,8 +78,11 @@ def test_an_unknown_name_is_one_line_listing_the_shipped_names(tmp_path, monkeyp
 
 def test_a_path_with_a_folder_is_never_a_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(C.ConfigError, match=r"^configs/smoke\.toml: no such config file \(the shipped config "
-                                            r"'smoke' is found by its name alone\); allowed: "):
+    with pytest.raises(
+        C.ConfigError,
+        match=r"^configs/smoke\.toml: no such config file \(the shipped config "
+        r"'smoke' is found by its name alone\); allowed: ",
+    ):
         C.load("configs/smoke.toml")
     with pytest.raises(C.ConfigError, match=r"^elsewhere/mine\.toml: no such config file; allowed: "):
         C.load(Path("elsewhere") / "mine.toml")
@@ -115,15 +122,28 @@ def test_sweep_refuses_an_unknown_name_in_one_line(tmp_path, monkeypatch, capsys
     monkeypatch.chdir(tmp_path)
     assert sweep.main(["--config", "smokey", "--out", "out", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: smokey: no such config file, nor a shipped config of that name "
-                          "(did you mean 'smoke'?); allowed: ")
+    assert err.startswith(
+        "error: smokey: no such config file, nor a shipped config of that name (did you mean 'smoke'?); allowed: "
+    )
     assert "\n" not in err and not (tmp_path / "out").exists()
 
 
 def test_control_trains_a_shipped_config_by_name_from_another_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    code = control.main(["--config", "paper_planar", "--set", "experiment.restarts=1", "--set",
-                         "experiment.episodes=2", "--set", "env.max_steps=50", "--goals", "5"])
+    code = control.main(
+        [
+            "--config",
+            "paper_planar",
+            "--set",
+            "experiment.restarts=1",
+            "--set",
+            "experiment.episodes=2",
+            "--set",
+            "env.max_steps=50",
+            "--goals",
+            "5",
+        ]
+    )
     out = capsys.readouterr()
     assert code == 0, out.err
     assert "trained paper_planar (planar_3link)" in out.out and "5 fresh goals" in out.out

@@ -15,25 +15,28 @@ from dmarl_jax.config.schema import F32_MAX
 from dmarl_jax.core import rewards
 
 
-@pytest.mark.parametrize("raw, needle", [
-    ({"agent": {"alpah": 0.3}}, "did you mean 'alpha'"),
-    ({"agnet": {"alpha": 0.3}}, "did you mean 'agent'"),
-    ({"agent": {"alpha": 0.0}}, "allowed: (0, 1]"),
-    ({"agent": {"alpha": "fast"}}, "expected a number"),
-    ({"agent": {"gamma": 1.5}}, "agent.gamma"),
-    ({"agent": {"epsilon": -0.1}}, "agent.epsilon"),
-    ({"reward": {"n": -1.0}}, "reward.n"),
-    ({"reward": {"beta": 0.0}}, "reward.beta"),
-    ({"reward": {"kind": "sparse"}}, "allowed: " + " | ".join(rewards.NAMES)),
-    ({"robot": {"name": "puma"}}, "robot.name"),
-    ({"env": {"max_steps": 0}}, "env.max_steps"),
-    ({"agent": {"learner": "ppo"}}, "agent.learner"),
-    ({"actions": {"step": [0.1, 0.2]}}, "actions.step has 2 entries"),
-    ({"metrics": {"definition": "fast"}}, "metrics.definition"),
-    ({"sweep": {"grid": {"agent.alpah": [0.1]}}}, "did you mean 'alpha'"),
-    ({"sweep": {"grid": {"agent.alpha": []}}}, "non-empty list"),
-    ({"sweep": {"grid": {"agent.alpha": [0.1, 2.0]}}}, "out of range"),
-])
+@pytest.mark.parametrize(
+    "raw, needle",
+    [
+        ({"agent": {"alpah": 0.3}}, "did you mean 'alpha'"),
+        ({"agnet": {"alpha": 0.3}}, "did you mean 'agent'"),
+        ({"agent": {"alpha": 0.0}}, "allowed: (0, 1]"),
+        ({"agent": {"alpha": "fast"}}, "expected a number"),
+        ({"agent": {"gamma": 1.5}}, "agent.gamma"),
+        ({"agent": {"epsilon": -0.1}}, "agent.epsilon"),
+        ({"reward": {"n": -1.0}}, "reward.n"),
+        ({"reward": {"beta": 0.0}}, "reward.beta"),
+        ({"reward": {"kind": "sparse"}}, "allowed: " + " | ".join(rewards.NAMES)),
+        ({"robot": {"name": "puma"}}, "robot.name"),
+        ({"env": {"max_steps": 0}}, "env.max_steps"),
+        ({"agent": {"learner": "ppo"}}, "agent.learner"),
+        ({"actions": {"step": [0.1, 0.2]}}, "actions.step has 2 entries"),
+        ({"metrics": {"definition": "fast"}}, "metrics.definition"),
+        ({"sweep": {"grid": {"agent.alpah": [0.1]}}}, "did you mean 'alpha'"),
+        ({"sweep": {"grid": {"agent.alpha": []}}}, "non-empty list"),
+        ({"sweep": {"grid": {"agent.alpha": [0.1, 2.0]}}}, "out of range"),
+    ],
+)
 def test_bad_values_name_the_key(raw, needle):
     with pytest.raises(C.ConfigError) as err:
         C.validate(raw, "my.toml")
@@ -92,10 +95,18 @@ BAD = [
     ({"agent": {"alpha": {"value": 0.3}}}, "agent.alpha: expected a number"),
     # sizes
     ({"experiment": {"episodes": 10**6}, "env": {"max_steps": 10**4}}, "overflows the int32 step counter"),
-    ({"experiment": {"restarts": 10**6, "episodes": 10**4}, "env": {"max_steps": 1000}},
-     "1e+13 environment steps; allowed: at most 1e+12"),
-    ({"robot": {"name": "planar_chain", "n_links": 64}, "observation": {"joint_bins": 4096},
-      "actions": {"increments": [float(i) for i in range(40)]}}, "64 float32 table(s) of 110,592 states x 40 actions"),
+    (
+        {"experiment": {"restarts": 10**6, "episodes": 10**4}, "env": {"max_steps": 1000}},
+        "1e+13 environment steps; allowed: at most 1e+12",
+    ),
+    (
+        {
+            "robot": {"name": "planar_chain", "n_links": 64},
+            "observation": {"joint_bins": 4096},
+            "actions": {"increments": [float(i) for i in range(40)]},
+        },
+        "64 float32 table(s) of 110,592 states x 40 actions",
+    ),
     # numerics
     ({"reward": {"n": 30.0}, **PAPER_SCALE}, "Q values could reach"),
     ({"reward": {"kind": "discrete", "goal_value": 1e37}}, "an episode's return could reach"),
@@ -112,19 +123,40 @@ BAD = [
     ({"sweep": {"grid": {"agent.alpha": ["fast"]}}}, "sweep.grid.agent.alpha: expected a number"),
     ({"sweep": {"grid": {"agent.alpha": [math.nan]}}}, "expected a finite number"),
     ({"sweep": {"grid": {"alpha": [0.1]}}}, "must be written section.key"),
-    ({"sweep": {"grid": {"agent.alpha": [(i + 1) / 1001 for i in range(1001)],
-                         "agent.gamma": [i / 1001 for i in range(1001)]}}}, "1002001 settings"),
+    (
+        {
+            "sweep": {
+                "grid": {
+                    "agent.alpha": [(i + 1) / 1001 for i in range(1001)],
+                    "agent.gamma": [i / 1001 for i in range(1001)],
+                }
+            }
+        },
+        "1002001 settings",
+    ),
     ({"sweep": {"gird": {"agent.alpha": [0.1]}}}, "did you mean 'grid'"),
     ({"sweep": {"grid": {"experiment.episodes": [5, 10]}}}, "sweep over experiment.episodes"),
     ({"sweep": {"grid": {"experiment.seed": [0, 1]}}}, "sweep over experiment.seed"),
-    ({"sweep": {"grid": {"reward.n": [2.0, 30.0]}}, **PAPER_SCALE},
-     "sweep setting 1 (reward.n=30.0): Q values could reach"),
-    ({"sweep": {"settings": [{"robot.name": "scara"}]}, "actions": {"step": [0.1, 0.1, 0.1]}},
-     "sweep setting 0 (robot.name='scara'): actions.step has 3 entries; the robot has 4 joints"),
-    ({"sweep": {"grid": {"env.goal_r_low": [10.0, 50.0]}}, "robot": {"name": "scara"},
-      "env": {"goal": "annulus", "goal_r_high": 40.0}}, "sweep setting 1 (env.goal_r_low=50.0): env.goal_r_low"),
-    ({"sweep": {"grid": {"env.max_steps": [10**4, 10**5]}}, "experiment": {"restarts": 10**5, "episodes": 100}},
-     "the sweep asks for more than 1e+12 environment steps"),
+    (
+        {"sweep": {"grid": {"reward.n": [2.0, 30.0]}}, **PAPER_SCALE},
+        "sweep setting 1 (reward.n=30.0): Q values could reach",
+    ),
+    (
+        {"sweep": {"settings": [{"robot.name": "scara"}]}, "actions": {"step": [0.1, 0.1, 0.1]}},
+        "sweep setting 0 (robot.name='scara'): actions.step has 3 entries; the robot has 4 joints",
+    ),
+    (
+        {
+            "sweep": {"grid": {"env.goal_r_low": [10.0, 50.0]}},
+            "robot": {"name": "scara"},
+            "env": {"goal": "annulus", "goal_r_high": 40.0},
+        },
+        "sweep setting 1 (env.goal_r_low=50.0): env.goal_r_low",
+    ),
+    (
+        {"sweep": {"grid": {"env.max_steps": [10**4, 10**5]}}, "experiment": {"restarts": 10**5, "episodes": 100}},
+        "the sweep asks for more than 1e+12 environment steps",
+    ),
 ]
 
 
@@ -154,9 +186,12 @@ def test_bounds_cover_the_shipped_configs():
 
 
 def test_q_value_bound_formula():
-    base = {"reward": {"kind": "discrete", "goal_value": 1.0, "step_value": -2.0, "fail_value": 0.0},
-            "experiment": {"episodes": 10}, "env": {"max_steps": 50},
-            "agent": {"alpha": 0.5, "q_init": 3.0}}
+    base = {
+        "reward": {"kind": "discrete", "goal_value": 1.0, "step_value": -2.0, "fail_value": 0.0},
+        "experiment": {"episodes": 10},
+        "env": {"max_steps": 50},
+        "agent": {"alpha": 0.5, "q_init": 3.0},
+    }
     cfg = C.validate(base)
     assert checks.max_abs_reward(cfg) == 2.0
     assert checks.q_value_bound(cfg) == 3.0 + 0.5 * 2.0 * 500  # gamma = 1: grows with every update
@@ -164,11 +199,13 @@ def test_q_value_bound_formula():
     assert checks.q_value_bound(C.validate(base)) == 4.0  # R / (1 - gamma) = 4 < 503
 
 
-
-
 def test_too_large_centralized_table_is_refused_before_any_allocation():
-    over = {"robot.name": "planar_chain", "robot.n_links": 12, "agent.architecture": "centralized",
-            "observation.joint_bins": 0}
+    over = {
+        "robot.name": "planar_chain",
+        "robot.n_links": 12,
+        "agent.architecture": "centralized",
+        "observation.joint_bins": 0,
+    }
     tracemalloc.start()
     try:
         with pytest.raises(C.ConfigError) as err:
@@ -178,7 +215,7 @@ def test_too_large_centralized_table_is_refused_before_any_allocation():
         tracemalloc.stop()
     msg = str(err.value)
     assert "agent.architecture = 'centralized'" in msg and "244,140,625 actions" in msg
-    assert f"{27 * 5 ** 12 * 4:.4g} bytes" in msg and "GiB per run" in msg
+    assert f"{27 * 5**12 * 4:.4g} bytes" in msg and "GiB per run" in msg
     assert 'or agent.architecture = "per_joint": 1,620 entries' in msg
     assert peak < 16 * 2**20  # nothing near the table's 26 GB was allocated
     # The same chain per joint is small and accepted.
@@ -187,14 +224,21 @@ def test_too_large_centralized_table_is_refused_before_any_allocation():
 
 def test_table_sizes_ask_the_architecture_and_the_learner():
     assert checks.table_shape(tiny()) == (3, 27 * 4, 5)
-    assert checks.table_shape(tiny({"agent.architecture": "centralized"})) == (1, 27 * 4 ** 3, 125)
+    assert checks.table_shape(tiny({"agent.architecture": "centralized"})) == (1, 27 * 4**3, 125)
     assert C.table_bytes(tiny()) == 4 * 3 * 108 * 5
     assert C.table_bytes(tiny({"agent.learner": "lenient"})) == 2 * 4 * 3 * 108 * 5  # + temperatures
 
 
 def test_the_numerics_bound_uses_the_learners_rates():
-    base = {"reward.kind": "discrete", "reward.step_value": -2.0, "experiment.episodes": 10,
-            "env.max_steps": 50, "agent.alpha": 0.1, "agent.alpha_neg": 0.5, "agent.q_init": 0.0}
+    base = {
+        "reward.kind": "discrete",
+        "reward.step_value": -2.0,
+        "experiment.episodes": 10,
+        "env.max_steps": 50,
+        "agent.alpha": 0.1,
+        "agent.alpha_neg": 0.5,
+        "agent.q_init": 0.0,
+    }
     # sarsa's rate is alpha: 0.1 * 2 * 500 = 100; hysteretic's includes alpha_neg: 0.5 * 2 * 500 = 500.
     assert checks.q_value_bound(tiny(base)) == pytest.approx(100.0)
     assert checks.q_value_bound(tiny({**base, "agent.learner": "hysteretic"})) == pytest.approx(500.0)

@@ -33,8 +33,9 @@ def test_shipped_configs_validate_and_round_trip(path):
 
 
 def test_missing_and_invalid_files(tmp_path):
-    with pytest.raises(C.ConfigError, match="no such config file; allowed: a TOML file or a shipped config's name: "
-                       ) as err:
+    with pytest.raises(
+        C.ConfigError, match="no such config file; allowed: a TOML file or a shipped config's name: "
+    ) as err:
         C.load(tmp_path / "nope.toml")
     assert str(err.value).endswith(", ".join(C.shipped())) and "\n" not in str(err.value)
     bad = tmp_path / "bad.toml"
@@ -54,8 +55,9 @@ def test_set_value_and_parse_value():
 
 def test_set_value_checks_keys_values_and_every_setting():
     cfg = C.validate(tomllib.loads(builtin("smoke.toml").read_text()))
-    with pytest.raises(C.ConfigError,
-                       match=r"^--set agent\.alpah: unknown key agent\.alpah \(did you mean 'alpha'\?\)"):
+    with pytest.raises(
+        C.ConfigError, match=r"^--set agent\.alpah: unknown key agent\.alpah \(did you mean 'alpha'\?\)"
+    ):
         C.set_value(cfg, "agent.alpah", 0.1, source="--set agent.alpah")
     with pytest.raises(C.ConfigError, match="unknown section"):
         C.set_value(cfg, "agnet.alpha", 0.1)
@@ -64,8 +66,9 @@ def test_set_value_checks_keys_values_and_every_setting():
     with pytest.raises(C.ConfigError, match="expected an integer"):
         C.set_value(cfg, "env.max_steps", C.parse_value("1e3"))
     # A key the sweep does not vary changes every setting: each is checked.
-    short = C.validate({"experiment": {"episodes": 5}, "env": {"max_steps": 20},
-                        "sweep": {"grid": {"reward.n": [1.0, 30.0]}}})
+    short = C.validate(
+        {"experiment": {"episodes": 5}, "env": {"max_steps": 20}, "sweep": {"grid": {"reward.n": [1.0, 30.0]}}}
+    )
     with pytest.raises(C.ConfigError, match=r"sweep setting 1 \(reward.n=30.0\): Q values could reach"):
         C.set_value(short, "env.max_steps", 4000)
     # Setting a swept key leaves the (already checked) settings as they are.
@@ -96,5 +99,3 @@ def test_unreadable_and_non_utf8_files(tmp_path):
     with pytest.raises(C.ConfigError) as err:
         C.load(multi)
     assert "\n" not in str(err.value)
-
-

@@ -10,8 +10,12 @@ from dmarl_jax.config.schema import SCHEMA
 
 #: The kinds whose values are floats (a list of them for the per-joint kinds).
 FLOAT_KINDS = {"float": False, "floats": True, "floats_or_none": True, "float_or_home": False}
-KEYS = [(f"{s}.{k}", FLOAT_KINDS[f.kind]) for s, fields in SCHEMA.items() for k, f in fields.items()
-        if f.kind in FLOAT_KINDS]
+KEYS = [
+    (f"{s}.{k}", FLOAT_KINDS[f.kind])
+    for s, fields in SCHEMA.items()
+    for k, f in fields.items()
+    if f.kind in FLOAT_KINDS
+]
 BAD = [(math.nan, "nan"), (math.inf, "inf"), (-math.inf, "-inf")]
 FINITE = "expected a finite number"
 

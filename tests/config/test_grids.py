@@ -23,21 +23,23 @@ def test_grid_expansion_and_stable_setting_ids():
 
 def test_unquoted_dotted_grid_keys_mean_the_quoted_ones():
     quoted = C.validate(tomllib.loads('[sweep]\ngrid = { "agent.alpha" = [0.1, 0.2] }\n'))
-    bare = C.validate(tomllib.loads('[sweep]\ngrid = { agent.alpha = [0.1, 0.2] }\n'))
+    bare = C.validate(tomllib.loads("[sweep]\ngrid = { agent.alpha = [0.1, 0.2] }\n"))
     assert bare == quoted and grid.expand(bare) == [{"agent.alpha": 0.1}, {"agent.alpha": 0.2}]
-    sets = C.validate(tomllib.loads('[sweep]\nsettings = [{ agent.alpha = 0.1 }, { reward.n = 1.0 }]\n'))
+    sets = C.validate(tomllib.loads("[sweep]\nsettings = [{ agent.alpha = 0.1 }, { reward.n = 1.0 }]\n"))
     assert grid.expand(sets) == [{"agent.alpha": 0.1}, {"reward.n": 1.0}]
 
 
-
-@pytest.mark.parametrize("bounds, needle", [
-    ([None, 0.5], "must be [low, high], two numbers"),
-    ([0.1, None], "must be [low, high], two numbers"),
-    ([0.1, "x"], "must be [low, high], two numbers"),
-    ([0.3, 0.3], "low 0.3 must be below high 0.3"),
-    ([0.5, 0.2], "low 0.5 must be below high 0.2"),
-    ([0.1], "must be [low, high] of a float key"),
-])
+@pytest.mark.parametrize(
+    "bounds, needle",
+    [
+        ([None, 0.5], "must be [low, high], two numbers"),
+        ([0.1, None], "must be [low, high], two numbers"),
+        ([0.1, "x"], "must be [low, high], two numbers"),
+        ([0.3, 0.3], "low 0.3 must be below high 0.3"),
+        ([0.5, 0.2], "low 0.5 must be below high 0.2"),
+        ([0.1], "must be [low, high] of a float key"),
+    ],
+)
 def test_random_bounds_are_two_increasing_numbers(bounds, needle):
     """From the Python API too: a None bound is refused in one line, not a
     TypeError; equal bounds would make every sample the same setting."""
@@ -52,8 +54,9 @@ def test_random_bounds_are_two_increasing_numbers(bounds, needle):
 
 
 def test_random_samples_are_reproducible_and_seeded():
-    cfg = lambda seed: C.validate({"sweep": {"random": {"agent.alpha": [0.1, 0.9], "reward.n": [1.0, 3.0]},
-                                             "samples": 6, "sample_seed": seed}})
+    cfg = lambda seed: C.validate(
+        {"sweep": {"random": {"agent.alpha": [0.1, 0.9], "reward.n": [1.0, 3.0]}, "samples": 6, "sample_seed": seed}}
+    )
     a, b, c = grid.expand(cfg(1)), grid.expand(cfg(1)), grid.expand(cfg(2))
     assert a == b and a != c and len(a) == 6
     assert all(0.1 <= s["agent.alpha"] <= 0.9 and 1.0 <= s["reward.n"] <= 3.0 for s in a)

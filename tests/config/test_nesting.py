@@ -29,7 +29,7 @@ def test_a_deep_set_value_is_refused_naming_the_key():
         C.parse_sets([f"agent.alpha={nested(DEEP)}"])
     assert_one_line(err, "--set agent.alpha: ")
     with pytest.raises(C.ConfigError) as err:
-        C.parse_sets(["sweep.grid={\"agent.alpha\" = " + nested(DEEP) + "}"])
+        C.parse_sets(['sweep.grid={"agent.alpha" = ' + nested(DEEP) + "}"])
     assert_one_line(err, "--set sweep.grid: ")
     # One level past the limit is refused the same way; the limit itself parses.
     with pytest.raises(C.ConfigError):
@@ -37,13 +37,16 @@ def test_a_deep_set_value_is_refused_naming_the_key():
     assert C.parse_value(nested(MAX_NESTING)) == [[[[0.1]]]]
 
 
-@pytest.mark.parametrize("text, key", [
-    (f"[agent]\nalpha = {nested(DEEP)}\n", "agent.alpha"),
-    (f"agent.alpha = {nested(DEEP)}\n", "agent.alpha"),
-    ("[sweep]\ngrid = { \"agent.alpha\" = " + nested(DEEP) + " }\n", "sweep.grid"),
-    ("[sweep]\nsettings = " + "[{ a = " * DEEP + "1" + "}]" * DEEP + "\n", "sweep.settings"),
-    (f"[env]\ntolerance = 1.0\n[robot]\n# [[[[[[ a comment\nlengths = [\n  {nested(DEEP)}\n]\n", "robot.lengths"),
-])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        (f"[agent]\nalpha = {nested(DEEP)}\n", "agent.alpha"),
+        (f"agent.alpha = {nested(DEEP)}\n", "agent.alpha"),
+        ('[sweep]\ngrid = { "agent.alpha" = ' + nested(DEEP) + " }\n", "sweep.grid"),
+        ("[sweep]\nsettings = " + "[{ a = " * DEEP + "1" + "}]" * DEEP + "\n", "sweep.settings"),
+        (f"[env]\ntolerance = 1.0\n[robot]\n# [[[[[[ a comment\nlengths = [\n  {nested(DEEP)}\n]\n", "robot.lengths"),
+    ],
+)
 def test_a_deep_toml_file_is_refused_naming_the_key(tmp_path, text, key):
     path = tmp_path / "deep.toml"
     path.write_text(text)
@@ -77,25 +80,29 @@ def test_deep_python_values_are_refused_without_recursion():
 def test_the_deepest_values_of_the_schema_pass():
     # Per-joint lists in a grid under an unquoted dotted key: four levels
     # once TOML has read it ({actions: {step: [[...], ...]}}).
-    text = '[sweep]\ngrid = { actions.step = [[0.1, 0.1, 0.1], [0.2, 0.2, 0.2]] }\n'
+    text = "[sweep]\ngrid = { actions.step = [[0.1, 0.1, 0.1], [0.2, 0.2, 0.2]] }\n"
     assert files.too_deep_key(text) is None
     cfg = C.validate(tomllib.loads(text))
     assert cfg["sweep"]["grid"]["actions.step"] == [[0.1, 0.1, 0.1], [0.2, 0.2, 0.2]]
-    sets = C.validate(tomllib.loads('[sweep]\nsettings = [{ actions.step = [0.1, 0.1, 0.2] }]\n'))
+    sets = C.validate(tomllib.loads("[sweep]\nsettings = [{ actions.step = [0.1, 0.1, 0.2] }]\n"))
     assert sets["sweep"]["settings"] == [{"actions.step": [0.1, 0.1, 0.2]}]
-    assert C.parse_sets(['sweep.settings=[{ "actions.step" = [0.1, 0.1, 0.2] }]'])[0][1] == \
-        [{"actions.step": [0.1, 0.1, 0.2]}]
+    assert C.parse_sets(['sweep.settings=[{ "actions.step" = [0.1, 0.1, 0.2] }]'])[0][1] == [
+        {"actions.step": [0.1, 0.1, 0.2]}
+    ]
 
 
-@pytest.mark.parametrize("text", [
-    '[robot]\njoint_types = "[[[[[[[[["\n',
-    "[robot]\njoint_types = '[[[[[[[[['\n",
-    '[experiment]\nname = """[[[[[[\n[[[[[[ \\""" ]]"""\n',
-    "[experiment]\nname = '''[[[[[[\n[[[[[['''\n",
-    "[agent]  # [[[[[[[\nalpha = 0.3  # [[[[[[[[[\n",
-    "[[x]]\n[[x.y]]\n[a.b.c.d.e.f]\n",
-    '[agent]\n"alpha" = [[[[0.1]]]]\n',
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        '[robot]\njoint_types = "[[[[[[[[["\n',
+        "[robot]\njoint_types = '[[[[[[[[['\n",
+        '[experiment]\nname = """[[[[[[\n[[[[[[ \\""" ]]"""\n',
+        "[experiment]\nname = '''[[[[[[\n[[[[[['''\n",
+        "[agent]  # [[[[[[[\nalpha = 0.3  # [[[[[[[[[\n",
+        "[[x]]\n[[x.y]]\n[a.b.c.d.e.f]\n",
+        '[agent]\n"alpha" = [[[[0.1]]]]\n',
+    ],
+)
 def test_brackets_in_strings_comments_and_headers_are_not_nesting(text):
     assert files.too_deep_key(text) is None
     tomllib.loads(text)  # the scan's examples are TOML

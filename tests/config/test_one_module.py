@@ -21,7 +21,7 @@ COPIES = (
     ("agents/learners", "lenient", 'name="lenient"', "lenient_copy"),
 )
 
-SCRIPT = r'''
+SCRIPT = r"""
 import json, sys
 import numpy as np, jax
 import dmarl_jax
@@ -45,7 +45,7 @@ for section_key, original, copy in copies:
     # Named anywhere a name list is asked for.
     out[copy]["listed"] = copy in C.SCHEMA[section][key].choices
 print(json.dumps(out))
-'''
+"""
 
 
 @pytest.mark.slow
@@ -55,16 +55,35 @@ def test_a_copied_module_is_a_new_value_with_the_same_numbers(tmp_path):
         text = (PACKAGE / folder / f"{original}.py").read_text()
         assert text.count(name_line) == 1
         (tmp_path / "dmarl_jax" / folder / f"{copy}.py").write_text(text.replace(name_line, f'name="{copy}"'))
-    base = {"experiment": {"episodes": 6}, "robot": {"name": "scara"},
-            "env": {"max_steps": 40, "tolerance": 4.0, "goal": "annulus", "goal_r_low": 20.0, "goal_r_high": 30.0,
-                    "first_quadrant": True},
-            "actions": {"step": 0.2}, "agent": {"epsilon": 0.2, "learner": "q_learning"},
-            "reward": {"kind": "continuous", "goal_beta": 100.0, "step_beta": 0.01}}
-    copies = [("reward.kind" if folder == "core/rewards" else "agent.learner", original, copy)
-              for folder, original, _, copy in COPIES]
+    base = {
+        "experiment": {"episodes": 6},
+        "robot": {"name": "scara"},
+        "env": {
+            "max_steps": 40,
+            "tolerance": 4.0,
+            "goal": "annulus",
+            "goal_r_low": 20.0,
+            "goal_r_high": 30.0,
+            "first_quadrant": True,
+        },
+        "actions": {"step": 0.2},
+        "agent": {"epsilon": 0.2, "learner": "q_learning"},
+        "reward": {"kind": "continuous", "goal_beta": 100.0, "step_beta": 0.01},
+    }
+    copies = [
+        ("reward.kind" if folder == "core/rewards" else "agent.learner", original, copy)
+        for folder, original, _, copy in COPIES
+    ]
     env = {**os.environ, "PYTHONPATH": str(tmp_path), "JAX_PLATFORMS": "cpu"}
-    proc = subprocess.run([sys.executable, "-c", SCRIPT, json.dumps(base), json.dumps(copies)], cwd=tmp_path,
-                          env=env, capture_output=True, text=True, timeout=600, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT, json.dumps(base), json.dumps(copies)],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert Path(out["file"]).resolve().is_relative_to(tmp_path.resolve())

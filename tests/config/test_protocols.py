@@ -28,11 +28,14 @@ def flat(cfg: dict) -> dict:
     return {f"{s}.{k}": v for s, sec in cfg.items() if isinstance(sec, dict) for k, v in sec.items()}
 
 
-@pytest.mark.parametrize("best, paper, extra", [
-    ("best_planar.toml", "paper_planar.toml", ()),
-    ("best_scara.toml", "paper_scara.toml", SCARA_TASK_KEYS),
-    ("puma560_tuned.toml", "puma560.toml", ("reward.kind",)),
-])
+@pytest.mark.parametrize(
+    "best, paper, extra",
+    [
+        ("best_planar.toml", "paper_planar.toml", ()),
+        ("best_scara.toml", "paper_scara.toml", SCARA_TASK_KEYS),
+        ("puma560_tuned.toml", "puma560.toml", ("reward.kind",)),
+    ],
+)
 def test_best_protocols_solve_the_paper_task(best, paper, extra):
     b, p = flat(C.load(CONFIGS / best)), flat(C.load(CONFIGS / paper))
     task = [k for k in p if k.split(".")[0] in TASK_SECTIONS] + list(TASK_KEYS) + list(extra)
@@ -55,5 +58,10 @@ def test_authors_scara_is_paper_scara_with_the_matlab_semantics():
 def test_main_job_runs_the_five_protocols_at_1000_restarts():
     for name in DEFAULT_CONFIGS:
         assert C.load(builtin_config_path(name))["experiment"]["restarts"] == 1000
-    assert {"paper_planar.toml", "paper_scara.toml", "authors_scara.toml", "best_planar.toml",
-            "best_scara.toml"} == set(DEFAULT_CONFIGS)
+    assert {
+        "paper_planar.toml",
+        "paper_scara.toml",
+        "authors_scara.toml",
+        "best_planar.toml",
+        "best_scara.toml",
+    } == set(DEFAULT_CONFIGS)

@@ -76,8 +76,12 @@ def test_sweeps_and_sets_name_the_setting_out_of_reach():
     msg = refusal({**annulus(goal_r_high=20.0), "sweep": {"grid": {"env.goal_r_high": [20.0, 30.0]}}})
     assert "sweep setting 1 (env.goal_r_high=30.0): annulus goals out of reach" in msg
     # Shorter links shrink the reach under the annulus's 23.375.
-    msg = refusal({**annulus(goal_r_high=PLANAR_REACH),
-                   "sweep": {"grid": {"robot.lengths": [[8.625, 8.625, 6.125], [5.0, 5.0, 5.0]]}}})
+    msg = refusal(
+        {
+            **annulus(goal_r_high=PLANAR_REACH),
+            "sweep": {"grid": {"robot.lengths": [[8.625, 8.625, 6.125], [5.0, 5.0, 5.0]]}},
+        }
+    )
     assert "sweep setting 1 (robot.lengths=[5.0, 5.0, 5.0])" in msg and "at most 15 from its base" in msg
     with pytest.raises(C.ConfigError, match=r"^--set env.goal_r_high: annulus goals out of reach"):
         C.apply_sets(smoke(), C.parse_sets(["env.goal_r_high=30"]))
@@ -90,14 +94,25 @@ def test_every_shipped_config_validates(path):
     assert gaps is None or gaps[0] == 0.0  # every shipped annulus lies within reach
 
 
-@pytest.mark.parametrize("robot", [
-    {"name": "planar_3link"},
-    {"name": "planar_chain", "n_links": 5, "lengths": [3.0, 1.0, 4.0, 1.0, 5.0]},
-    {"name": "scara", "d4_max": 3.5},
-    {"name": "puma560"},
-    {"name": "dh", "joint_types": "RPR", "a": [1.0, 0.5, 2.0], "alpha": [0.3, -1.2, 0.0], "d": [0.2, 0.0, -0.7],
-     "theta": [0.0, 0.4, 0.0], "lower": [-3.0, -1.5, -3.0], "upper": [3.0, 2.0, 3.0]},
-])
+@pytest.mark.parametrize(
+    "robot",
+    [
+        {"name": "planar_3link"},
+        {"name": "planar_chain", "n_links": 5, "lengths": [3.0, 1.0, 4.0, 1.0, 5.0]},
+        {"name": "scara", "d4_max": 3.5},
+        {"name": "puma560"},
+        {
+            "name": "dh",
+            "joint_types": "RPR",
+            "a": [1.0, 0.5, 2.0],
+            "alpha": [0.3, -1.2, 0.0],
+            "d": [0.2, 0.0, -0.7],
+            "theta": [0.0, 0.4, 0.0],
+            "lower": [-3.0, -1.5, -3.0],
+            "upper": [3.0, 2.0, 3.0],
+        },
+    ],
+)
 def test_the_reach_bounds_hold_for_every_pose(robot):
     """Forward kinematics of random poses within the limits never passes
     reach_geometry's bounds (distance from the base, from its z axis,

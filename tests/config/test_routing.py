@@ -18,22 +18,35 @@ from dmarl_jax.config import grids
 from dmarl_jax.config.schema import SCHEMA
 from dmarl_jax.core import rewards
 
-_TASK = {"experiment": {"episodes": 4, "restarts": 2},
-         "env": {"max_steps": 25, "tolerance": 3.0, "goal_r_low": 10.0, "goal_r_high": 20.0, "goal_z": 0.0},
-         "observation": {"joint_bins": 4, "angle": "absolute"}, "actions": {"step": 0.15},
-         "agent": {"epsilon": 0.2}}
+_TASK = {
+    "experiment": {"episodes": 4, "restarts": 2},
+    "env": {"max_steps": 25, "tolerance": 3.0, "goal_r_low": 10.0, "goal_r_high": 20.0, "goal_z": 0.0},
+    "observation": {"joint_bins": 4, "angle": "absolute"},
+    "actions": {"step": 0.15},
+    "agent": {"epsilon": 0.2},
+}
 #: The configs the rows change; goal_z is a number, so that no robot key
 #: reaches it through the home pose.
 BASES = {
     "planar": {**_TASK, "robot": {"name": "planar_3link"}},
     "chain": {**_TASK, "robot": {"name": "planar_chain", "n_links": 3}},
     "scara": {**_TASK, "robot": {"name": "scara"}},
-    "dh": {**_TASK, "robot": {"name": "dh", "joint_types": "RRR", "a": [1.0, 1.0, 1.0], "alpha": [0.0, 0.0, 0.0],
-                              "d": [0.0, 0.0, 0.0], "theta": [0.0, 0.0, 0.0]}},
+    "dh": {
+        **_TASK,
+        "robot": {
+            "name": "dh",
+            "joint_types": "RRR",
+            "a": [1.0, 1.0, 1.0],
+            "alpha": [0.0, 0.0, 0.0],
+            "d": [0.0, 0.0, 0.0],
+            "theta": [0.0, 0.0, 0.0],
+        },
+    },
 }
 
-ROBOT = tuple(f"params.env.robot.{f}" for f in ("theta", "d", "a", "alpha", "prismatic", "lower", "upper",
-                                                  "wrap", "home"))
+ROBOT = tuple(
+    f"params.env.robot.{f}" for f in ("theta", "d", "a", "alpha", "prismatic", "lower", "upper", "wrap", "home")
+)
 #: A robot with another number of joints: every per-joint array.
 JOINTS = {"spec.env.n_joints", *ROBOT, "params.env.step_size", "params.env.goal_q_low", "params.env.goal_q_high"}
 R = "params.env.reward."
@@ -50,8 +63,18 @@ ROWS = {
     "robot.lengths": ([8.0, 8.0, 6.0], {"params.env.robot.a"}, "planar"),
     "robot.joints": ("clipped", {"params.env.robot.wrap"}, "planar"),
     "robot.d4_max": (3.0, {"params.env.robot.upper", "params.env.robot.home", "params.env.goal_q_high"}, "scara"),
-    "robot.joint_types": ("RRP", {"params.env.robot.prismatic", "params.env.robot.lower", "params.env.robot.upper",
-                                  "params.env.robot.wrap", "params.env.goal_q_low", "params.env.goal_q_high"}, "dh"),
+    "robot.joint_types": (
+        "RRP",
+        {
+            "params.env.robot.prismatic",
+            "params.env.robot.lower",
+            "params.env.robot.upper",
+            "params.env.robot.wrap",
+            "params.env.goal_q_low",
+            "params.env.goal_q_high",
+        },
+        "dh",
+    ),
     "robot.a": ([1.0, 2.0, 1.0], {"params.env.robot.a"}, "dh"),
     "robot.alpha": ([0.0, 0.0, 0.5], {"params.env.robot.alpha"}, "dh"),
     "robot.d": ([0.0, 0.0, 0.5], {"params.env.robot.d"}, "dh"),
@@ -126,8 +149,11 @@ ROWS = {
     "sweep.chunk_runs": ({"chunk_runs": 64}, NOTHING, "planar"),
     "sweep.memory_gb": ({"memory_gb": 1.5}, NOTHING, "planar"),
     "sweep.max_hours": ({"max_hours": 2.0}, NOTHING, "planar"),
-    "sweep.plot_axes": ({"grid": {"agent.alpha": [0.1, 0.2], "agent.gamma": [0.9, 1.0]},
-                         "plot_axes": ["agent.gamma", "agent.alpha"]}, NOTHING, "planar"),
+    "sweep.plot_axes": (
+        {"grid": {"agent.alpha": [0.1, 0.2], "agent.gamma": [0.9, 1.0]}, "plot_axes": ["agent.gamma", "agent.alpha"]},
+        NOTHING,
+        "planar",
+    ),
 }
 
 

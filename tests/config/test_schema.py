@@ -28,8 +28,12 @@ def test_defaults_are_complete_and_fresh():
 def test_coerce_one_line_per_mistake():
     f = schema.field_of("agent.alpha")
     assert schema.coerce(f, 1, "x") == 1.0
-    for value, needle in [(True, "expected a number"), (math.nan, "finite"), (2.0, "allowed: (0, 1]"),
-                          ([0.1], "one value")]:
+    for value, needle in [
+        (True, "expected a number"),
+        (math.nan, "finite"),
+        (2.0, "allowed: (0, 1]"),
+        ([0.1], "one value"),
+    ]:
         with pytest.raises(C.ConfigError, match="^x: ") as err:
             schema.coerce(f, value, "x")
         assert needle in str(err.value) and "\n" not in str(err.value)
@@ -49,5 +53,3 @@ def test_huge_values_are_shortened_in_messages():
     with pytest.raises(C.ConfigError) as err:
         C.validate({"agent": {"q_init": 10**400}}, "x.toml")
     assert len(str(err.value)) < 200 and "..." in str(err.value)
-
-

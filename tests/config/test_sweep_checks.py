@@ -67,49 +67,100 @@ def merge(*tables):
 
 ANNULUS = {"env": {"goal": "annulus", "goal_r_low": 10.0, "goal_r_high": 20.0}}
 CASES = {
-    "q overflow": merge(PAPER_SCALE, {"sweep": {"grid": {"reward.n": [1.0, 2.0, 30.0, 31.0],
-                                                          "agent.alpha": [0.1, 0.5]}}}),
-    "q overflow, gamma < 1 caps it": merge(PAPER_SCALE, {"sweep": {"grid": {
-        "reward.n": [2.0, 30.0, 60.0], "agent.gamma": [0.5, 1.0, 0.99]}}}),
-    "goal radii in the wrong order": merge(ANNULUS, {"sweep": {"grid": {
-        "env.goal_r_low": [5.0, 15.0, 25.0], "env.goal_r_high": [23.0, 20.0]}}}),
-    "goal angles in the wrong order": {"sweep": {"grid": {"env.goal_phi_low": [-1.0, 0.5],
-                                                          "env.goal_phi_high": [1.0, 0.0]}}},
-    "reach at the tolerance's edge": merge(ANNULUS, {"sweep": {"grid": {
-        "env.goal_r_high": [20.0, 23.375, 24.375, 24.5], "env.tolerance": [1.0, 0.5, 1.125]}}}),
-    "reach in height": merge(ANNULUS, {"robot": {"name": "scara"}}, {"sweep": {"grid": {
-        "env.goal_z": [-2.0, 0.0, 3.0, 3.5], "env.goal_r_high": [20.0, 40.0]}}}),
-    "reach with the home height": merge(ANNULUS, {"robot": {"name": "scara"}}, {"sweep": {"grid": {
-        "env.goal_z": ["home", 1.0], "env.goal_r_high": [40.0, 41.0, 41.25]}}}),
-    "robots and per-joint lists": {"actions": {"step": [0.1, 0.1, 0.1]}, "sweep": {"settings": [
-        {"agent.alpha": 0.2}, {"robot.name": "planar_chain", "robot.n_links": 3},
-        {"robot.name": "scara"}, {"robot.name": "scara", "actions.step": 0.1}]}},
-    "joint bins against the robot": {"sweep": {"grid": {"observation.joint_bins": [4, [2, 3, 4], [2, 3]],
-                                                        "agent.alpha": [0.1, 0.2]}}},
-    "a split beta only in some settings": merge(PAPER_SCALE, {"sweep": {"settings": [
-        {"reward.n": 2.0}, {"reward.goal_beta": 10.0}, {"reward.step_beta": 1e35},
-        {"reward.step_beta": 2.0**115}, {"reward.step_beta": 2.0**115 * 1.001}]}}),
-    "discrete rewards and the episode's return": {"reward": {"kind": "discrete"}, "env": {"max_steps": 25},
-                                                  "experiment": {"episodes": 2}, "sweep": {"grid": {
-        "reward.goal_value": [1.0, 1e36, 6e36, 7e36, 1e37], "reward.fail_value": [-1.0, -3e37]}}},
-    "the authors' elbow penalty": merge(PAPER_SCALE, {"robot": {"name": "scara"}, "reward": {"kind": "authors"}},
-                                        {"sweep": {"grid": {"reward.elbow_gain": [0.1, 1e30, 1e33],
-                                                            "reward.beta": [1.0, 1e-3]}}}),
-    "shaping": merge(PAPER_SCALE, {"reward": {"shaping": True}}, {"sweep": {"grid": {
-        "reward.shaping_n": [1.0, 20.0, 27.0, 30.0], "reward.shaping_beta": [1.0, 1e5]}}}),
-    "a learner's second rate": merge(PAPER_SCALE, {"agent": {"learner": "hysteretic"}, "reward": {"n": 20.0}},
-                                     {"sweep": {"grid": {"agent.alpha_neg": [1e-6, 0.5, 1.0],
-                                                         "agent.alpha": [1e-6, 1e-3]}}}),
-    "increments times step": {"actions": {"increments": [-2.0, 2.0]}, "sweep": {"grid": {
-        "actions.step": [0.1, 8e37, 9e37]}}},
-    "steps in all": {"experiment": {"restarts": 10**5, "episodes": 100}, "sweep": {"grid": {
-        "env.max_steps": [10**4, 10**5, 10]}}},
-    "steps in all, a bad setting first": {"experiment": {"restarts": 10**5, "episodes": 100}, "sweep": {"grid": {
-        "reward.n": [2.0, 60.0], "env.max_steps": [10**4, 10**5]}}},
-    "random samples": merge(PAPER_SCALE, {"sweep": {"random": {"reward.n": [0.0, 40.0], "agent.alpha": [1e-3, 1.0]},
-                                                    "samples": 64, "sample_seed": 3}}),
-    "all valid": merge(SHORT, {"sweep": {"grid": {"agent.alpha": [0.1, 0.2], "reward.n": [1.0, 2.0],
-                                                  "env.tolerance": [0.5, 1.0]}}}),
+    "q overflow": merge(
+        PAPER_SCALE, {"sweep": {"grid": {"reward.n": [1.0, 2.0, 30.0, 31.0], "agent.alpha": [0.1, 0.5]}}}
+    ),
+    "q overflow, gamma < 1 caps it": merge(
+        PAPER_SCALE, {"sweep": {"grid": {"reward.n": [2.0, 30.0, 60.0], "agent.gamma": [0.5, 1.0, 0.99]}}}
+    ),
+    "goal radii in the wrong order": merge(
+        ANNULUS, {"sweep": {"grid": {"env.goal_r_low": [5.0, 15.0, 25.0], "env.goal_r_high": [23.0, 20.0]}}}
+    ),
+    "goal angles in the wrong order": {
+        "sweep": {"grid": {"env.goal_phi_low": [-1.0, 0.5], "env.goal_phi_high": [1.0, 0.0]}}
+    },
+    "reach at the tolerance's edge": merge(
+        ANNULUS,
+        {"sweep": {"grid": {"env.goal_r_high": [20.0, 23.375, 24.375, 24.5], "env.tolerance": [1.0, 0.5, 1.125]}}},
+    ),
+    "reach in height": merge(
+        ANNULUS,
+        {"robot": {"name": "scara"}},
+        {"sweep": {"grid": {"env.goal_z": [-2.0, 0.0, 3.0, 3.5], "env.goal_r_high": [20.0, 40.0]}}},
+    ),
+    "reach with the home height": merge(
+        ANNULUS,
+        {"robot": {"name": "scara"}},
+        {"sweep": {"grid": {"env.goal_z": ["home", 1.0], "env.goal_r_high": [40.0, 41.0, 41.25]}}},
+    ),
+    "robots and per-joint lists": {
+        "actions": {"step": [0.1, 0.1, 0.1]},
+        "sweep": {
+            "settings": [
+                {"agent.alpha": 0.2},
+                {"robot.name": "planar_chain", "robot.n_links": 3},
+                {"robot.name": "scara"},
+                {"robot.name": "scara", "actions.step": 0.1},
+            ]
+        },
+    },
+    "joint bins against the robot": {
+        "sweep": {"grid": {"observation.joint_bins": [4, [2, 3, 4], [2, 3]], "agent.alpha": [0.1, 0.2]}}
+    },
+    "a split beta only in some settings": merge(
+        PAPER_SCALE,
+        {
+            "sweep": {
+                "settings": [
+                    {"reward.n": 2.0},
+                    {"reward.goal_beta": 10.0},
+                    {"reward.step_beta": 1e35},
+                    {"reward.step_beta": 2.0**115},
+                    {"reward.step_beta": 2.0**115 * 1.001},
+                ]
+            }
+        },
+    ),
+    "discrete rewards and the episode's return": {
+        "reward": {"kind": "discrete"},
+        "env": {"max_steps": 25},
+        "experiment": {"episodes": 2},
+        "sweep": {"grid": {"reward.goal_value": [1.0, 1e36, 6e36, 7e36, 1e37], "reward.fail_value": [-1.0, -3e37]}},
+    },
+    "the authors' elbow penalty": merge(
+        PAPER_SCALE,
+        {"robot": {"name": "scara"}, "reward": {"kind": "authors"}},
+        {"sweep": {"grid": {"reward.elbow_gain": [0.1, 1e30, 1e33], "reward.beta": [1.0, 1e-3]}}},
+    ),
+    "shaping": merge(
+        PAPER_SCALE,
+        {"reward": {"shaping": True}},
+        {"sweep": {"grid": {"reward.shaping_n": [1.0, 20.0, 27.0, 30.0], "reward.shaping_beta": [1.0, 1e5]}}},
+    ),
+    "a learner's second rate": merge(
+        PAPER_SCALE,
+        {"agent": {"learner": "hysteretic"}, "reward": {"n": 20.0}},
+        {"sweep": {"grid": {"agent.alpha_neg": [1e-6, 0.5, 1.0], "agent.alpha": [1e-6, 1e-3]}}},
+    ),
+    "increments times step": {
+        "actions": {"increments": [-2.0, 2.0]},
+        "sweep": {"grid": {"actions.step": [0.1, 8e37, 9e37]}},
+    },
+    "steps in all": {
+        "experiment": {"restarts": 10**5, "episodes": 100},
+        "sweep": {"grid": {"env.max_steps": [10**4, 10**5, 10]}},
+    },
+    "steps in all, a bad setting first": {
+        "experiment": {"restarts": 10**5, "episodes": 100},
+        "sweep": {"grid": {"reward.n": [2.0, 60.0], "env.max_steps": [10**4, 10**5]}},
+    },
+    "random samples": merge(
+        PAPER_SCALE,
+        {"sweep": {"random": {"reward.n": [0.0, 40.0], "agent.alpha": [1e-3, 1.0]}, "samples": 64, "sample_seed": 3}},
+    ),
+    "all valid": merge(
+        SHORT, {"sweep": {"grid": {"agent.alpha": [0.1, 0.2], "reward.n": [1.0, 2.0], "env.tolerance": [0.5, 1.0]}}}
+    ),
 }
 
 
@@ -126,23 +177,33 @@ def test_random_grids_agree_with_one_by_one():
     """Grids drawn around the limits of every check that reads a column."""
     rng = np.random.default_rng(11)
     pools = {
-        "reward.n": [0.0, 2.0, 14.0, 15.0, 29.0, 40.0], "reward.beta": [1e-3, 1.0, 1e3, 1e30],
-        "reward.epsilon": [0.0, 1e36, 2e36], "agent.gamma": [0.0, 0.9, 0.999, 1.0],
-        "agent.alpha": [1e-6, 0.01, 1.0], "agent.q_init": [0.0, -1e37, 5e37],
-        "env.goal_r_high": [15.0, 23.375, 24.0, 24.375, 25.0], "env.goal_r_low": [0.0, 20.0, 24.0],
-        "env.tolerance": [0.1, 0.625, 1.0], "env.goal_z": [0.0, 0.5, "home"],
-        "env.max_steps": [10, 400, 4000], "observation.joint_bins": [0, 4, [1, 2, 3]],
+        "reward.n": [0.0, 2.0, 14.0, 15.0, 29.0, 40.0],
+        "reward.beta": [1e-3, 1.0, 1e3, 1e30],
+        "reward.epsilon": [0.0, 1e36, 2e36],
+        "agent.gamma": [0.0, 0.9, 0.999, 1.0],
+        "agent.alpha": [1e-6, 0.01, 1.0],
+        "agent.q_init": [0.0, -1e37, 5e37],
+        "env.goal_r_high": [15.0, 23.375, 24.0, 24.375, 25.0],
+        "env.goal_r_low": [0.0, 20.0, 24.0],
+        "env.tolerance": [0.1, 0.625, 1.0],
+        "env.goal_z": [0.0, 0.5, "home"],
+        "env.max_steps": [10, 400, 4000],
+        "observation.joint_bins": [0, 4, [1, 2, 3]],
         "actions.step": [0.01, [0.01, 0.02, 0.03], 1e37],
     }
     names = list(pools)
     disagreements = []
     for _ in range(40):
         keys = rng.choice(names, size=int(rng.integers(1, 4)), replace=False)
-        grid = {k: [pools[k][j] for j in sorted(rng.choice(len(pools[k]), size=min(3, len(pools[k])),
-                                                               replace=False))] for k in keys}
-        raw = merge({"experiment": {"episodes": int(rng.choice([10, 100, 1000])), "restarts": 1}},
-                    {"env": {"goal": str(rng.choice(["joints", "annulus"])), "goal_r_low": 0.0, "goal_r_high": 20.0}},
-                    {"sweep": {"grid": grid}})
+        grid = {
+            k: [pools[k][j] for j in sorted(rng.choice(len(pools[k]), size=min(3, len(pools[k])), replace=False))]
+            for k in keys
+        }
+        raw = merge(
+            {"experiment": {"episodes": int(rng.choice([10, 100, 1000])), "restarts": 1}},
+            {"env": {"goal": str(rng.choice(["joints", "annulus"])), "goal_r_low": 0.0, "goal_r_high": 20.0}},
+            {"sweep": {"grid": grid}},
+        )
         cfg = config(raw)
         a, b = grouped(cfg, "g.toml"), one_by_one(cfg, "g.toml")
         if a != b:
@@ -155,9 +216,18 @@ def test_a_grid_is_checked_once_per_group(monkeypatch):
     real = checks.check_consistency
     monkeypatch.setattr(checks, "check_consistency", lambda cfg, source: calls.append(source) or real(cfg, source))
     n = 100
-    raw = merge(SHORT, {"sweep": {"grid": {"agent.alpha": [(i + 1) / n for i in range(n)],
-                                           "reward.n": [1.0 + i / n for i in range(n)],
-                                           "observation.joint_bins": [3, 4]}}})
+    raw = merge(
+        SHORT,
+        {
+            "sweep": {
+                "grid": {
+                    "agent.alpha": [(i + 1) / n for i in range(n)],
+                    "reward.n": [1.0 + i / n for i in range(n)],
+                    "observation.joint_bins": [3, 4],
+                }
+            }
+        },
+    )
     cfg = C.validate(raw, "g.toml")
     assert grids.count(cfg) == 2 * n * n and calls == ["g.toml"]  # the base; no setting needed its own check
     # A bad setting is checked on its own, after the arrays flagged it. With
@@ -179,9 +249,18 @@ def test_the_largest_grid_validates_and_expands_in_seconds():
     fifth of it under a fifth of that (one by one took about a millisecond
     per setting)."""
     n = 200_000
-    raw = merge(SHORT, {"sweep": {"grid": {"agent.alpha": [(i + 1) / 100 for i in range(100)],
-                                           "agent.gamma": [i / 100 for i in range(100)],
-                                           "reward.n": [1.0 + i / 20 for i in range(20)]}}})
+    raw = merge(
+        SHORT,
+        {
+            "sweep": {
+                "grid": {
+                    "agent.alpha": [(i + 1) / 100 for i in range(100)],
+                    "agent.gamma": [i / 100 for i in range(100)],
+                    "reward.n": [1.0 + i / 20 for i in range(20)],
+                }
+            }
+        },
+    )
     start = time.perf_counter()
     cfg = C.apply_sets(C.validate(raw), C.parse_sets(["env.tolerance=1.5"]))
     settings = grids.expand(cfg)

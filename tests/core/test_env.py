@@ -52,7 +52,7 @@ def test_step_moves_each_joint_by_its_increment_and_rewards_eq5():
     np.testing.assert_allclose(np.asarray(new.q), [0.3, -0.3, 0.0], atol=1e-7)
     assert int(new.t) == 1 and not bool(term) and not bool(trunc)
     d = float(info["distance"])
-    assert float(r) == pytest.approx(-(d ** 2), rel=1e-6)  # beta 1, n 2, epsilon 0
+    assert float(r) == pytest.approx(-(d**2), rel=1e-6)  # beta 1, n 2, epsilon 0
     np.testing.assert_array_equal(np.asarray(obs), np.asarray(env.evaluate(new, p).obs))
 
 
@@ -98,17 +98,28 @@ def _loop_iterations(cfg, n_runs=6):
     while bool(jnp.any(st.ep < spec.episodes)):
         before = st
         st = step(st, pt)
-        log.append(jax.tree.map(np.asarray, (before.act, before.fresh, before.ep < spec.episodes, st.env,
-                                             st.obs, st.ret, before.episodes[..., :3])))
+        log.append(
+            jax.tree.map(
+                np.asarray,
+                (before.act, before.fresh, before.ep < spec.episodes, st.env, st.obs, st.ret, before.episodes[..., :3]),
+            )
+        )
     return spec, p, log
 
 
-@pytest.mark.parametrize("over", [
-    {}, pytest.param({"env.start": "continue", "robot.joints": "clipped"}, marks=pytest.mark.slow),
-    pytest.param({"robot.name": "scara", "observation.joint_bins": 2, "reward.kind": "authors",
-                  "env.tolerance": 6.0}, marks=pytest.mark.slow),
-    {"env.kinematics": "rotated", "env.start": "continue", "robot.joints": "clipped"}],
-    ids=["planar", "continue_clipped", "scara", "rotated_continue_clipped"])
+@pytest.mark.parametrize(
+    "over",
+    [
+        {},
+        pytest.param({"env.start": "continue", "robot.joints": "clipped"}, marks=pytest.mark.slow),
+        pytest.param(
+            {"robot.name": "scara", "observation.joint_bins": 2, "reward.kind": "authors", "env.tolerance": 6.0},
+            marks=pytest.mark.slow,
+        ),
+        {"env.kinematics": "rotated", "env.start": "continue", "robot.joints": "clipped"},
+    ],
+    ids=["planar", "continue_clipped", "scara", "rotated_continue_clipped"],
+)
 def test_the_loop_is_reset_and_step_rolled_forward(over):
     """Replaying the loop's actions through ReachEnv.reset's pieces (start,
     evaluate) and ReachEnv.step gives the loop's trajectory bit for bit:
@@ -128,8 +139,9 @@ def test_the_loop_is_reset_and_step_rolled_forward(over):
         # Lanes-last fields: [J, runs]; goals [runs, K, 3].
         if state is None:
             trig = jnp.asarray(np.moveaxis(loop_env.trig, -1, 0)) if loop_env.trig is not None else None
-            state = EnvState(q=jnp.asarray(loop_env.q.T), goal=jnp.zeros((n_runs, 3)), t=jnp.zeros(n_runs, jnp.int32),
-                             trig=trig)
+            state = EnvState(
+                q=jnp.asarray(loop_env.q.T), goal=jnp.zeros((n_runs, 3)), t=jnp.zeros(n_runs, jnp.int32), trig=trig
+            )
         goal = goals[np.arange(n_runs), np.minimum(ep, spec.episodes - 1)]
         started = start(jnp.asarray(goal), state)
         obs_s = evaluate(started).obs
@@ -163,9 +175,11 @@ def test_the_loop_is_reset_and_step_rolled_forward(over):
     assert (ep == spec.episodes).all() and steps_seen > 3 * n_runs and resets_seen == 3 * n_runs
 
 
-@pytest.mark.parametrize("over, bound", [({}, 1e-3), ({"robot.joints": "clipped"}, 2e-4),
-                                         ({"robot.name": "scara", "observation.joint_bins": 0}, 5e-4)],
-                         ids=["planar_continuous", "planar_clipped", "scara"])
+@pytest.mark.parametrize(
+    "over, bound",
+    [({}, 1e-3), ({"robot.joints": "clipped"}, 2e-4), ({"robot.name": "scara", "observation.joint_bins": 0}, 5e-4)],
+    ids=["planar_continuous", "planar_clipped", "scara"],
+)
 def test_rotated_kinematics_stay_within_rounding_of_the_exact_ones(over, bound):
     """4,000 random steps without a home start (the pairs' worst case): the
     carried pairs stay within 1e-4 of cos and sin of the joints, positions

@@ -27,35 +27,41 @@ def eq6(q, a=robots.PLANAR_3LINK_LENGTHS):
     c1, s1 = np.cos(t1), np.sin(t1)
     c12, s12 = np.cos(t1 + t2), np.sin(t1 + t2)
     c123, s123 = np.cos(t1 + t2 + t3), np.sin(t1 + t2 + t3)
-    return np.array([
-        [c123, -s123, 0, a[0] * c1 + a[1] * c12 + a[2] * c123],
-        [s123, c123, 0, a[0] * s1 + a[1] * s12 + a[2] * s123],
-        [0, 0, 1, 0],
-        [0, 0, 0, 1],
-    ])
+    return np.array(
+        [
+            [c123, -s123, 0, a[0] * c1 + a[1] * c12 + a[2] * c123],
+            [s123, c123, 0, a[0] * s1 + a[1] * s12 + a[2] * s123],
+            [0, 0, 1, 0],
+            [0, 0, 0, 1],
+        ]
+    )
 
 
 def eq7_corrected(q, a1=20.0, a2=20.0):
     """Eq. (7) with the rotation's second column fixed (its printed determinant is -1)."""
     t1, t2, t3, d4 = q
     C, S = np.cos(t1 + t2 - t3), np.sin(t1 + t2 - t3)
-    return np.array([
-        [C, S, 0, a1 * np.cos(t1) + a2 * np.cos(t1 + t2)],
-        [S, -C, 0, a1 * np.sin(t1) + a2 * np.sin(t1 + t2)],
-        [0, 0, -1, -d4],
-        [0, 0, 0, 1],
-    ])
+    return np.array(
+        [
+            [C, S, 0, a1 * np.cos(t1) + a2 * np.cos(t1 + t2)],
+            [S, -C, 0, a1 * np.sin(t1) + a2 * np.sin(t1 + t2)],
+            [0, 0, -1, -d4],
+            [0, 0, 0, 1],
+        ]
+    )
 
 
 def eq7_printed(q, a1=20.0, a2=20.0):
     t1, t2, t3, d4 = q
     C, S = np.cos(t1 + t2 - t3), np.sin(t1 + t2 - t3)
-    return np.array([
-        [C, -S, 0, a1 * np.cos(t1) + a2 * np.cos(t1 + t2)],
-        [S, C, 0, a1 * np.sin(t1) + a2 * np.sin(t1 + t2)],
-        [0, 0, -1, -d4],
-        [0, 0, 0, 1],
-    ])
+    return np.array(
+        [
+            [C, -S, 0, a1 * np.cos(t1) + a2 * np.cos(t1 + t2)],
+            [S, C, 0, a1 * np.sin(t1) + a2 * np.sin(t1 + t2)],
+            [0, 0, -1, -d4],
+            [0, 0, 0, 1],
+        ]
+    )
 
 
 @pytest.mark.parametrize("wrap", WRAPS)
@@ -96,8 +102,13 @@ def test_scara_theta3_moves_no_position_and_d4_only_z():
 
 def random_robot(rng, J):
     prismatic = rng.uniform(size=J) < 0.3
-    return dict(theta=rng.uniform(-np.pi, np.pi, J), d=rng.uniform(-2, 2, J), a=rng.uniform(0, 5, J),
-                alpha=rng.uniform(-np.pi, np.pi, J), prismatic=prismatic)
+    return dict(
+        theta=rng.uniform(-np.pi, np.pi, J),
+        d=rng.uniform(-2, 2, J),
+        a=rng.uniform(0, 5, J),
+        alpha=rng.uniform(-np.pi, np.pi, J),
+        prismatic=prismatic,
+    )
 
 
 @pytest.mark.parametrize("J", [1, 2, 5, 8])
@@ -130,11 +141,13 @@ def test_joint_limits_clip_and_wrap():
     wrapped = robots.planar_3link(continuous=True)
     q = jnp.asarray([3.5, -3.3, 0.5])
     np.testing.assert_allclose(np.asarray(apply_joint_limits(clipped, q)), [np.pi, -np.pi, 0.5], rtol=1e-6)
-    np.testing.assert_allclose(np.asarray(apply_joint_limits(wrapped, q)),
-                               [3.5 - 2 * np.pi, -3.3 + 2 * np.pi, 0.5], rtol=1e-5)
+    np.testing.assert_allclose(
+        np.asarray(apply_joint_limits(wrapped, q)), [3.5 - 2 * np.pi, -3.3 + 2 * np.pi, 0.5], rtol=1e-5
+    )
     s = robots.scara()
-    np.testing.assert_allclose(np.asarray(apply_joint_limits(s, jnp.asarray([4.0, 0.0, -4.0, 2.5]))),
-                               [np.pi, 0, -np.pi, 2.0], rtol=1e-6)
+    np.testing.assert_allclose(
+        np.asarray(apply_joint_limits(s, jnp.asarray([4.0, 0.0, -4.0, 2.5]))), [np.pi, 0, -np.pi, 2.0], rtol=1e-6
+    )
 
 
 def test_rotate_joint_trig_and_position_from_trig():
@@ -142,13 +155,16 @@ def test_rotate_joint_trig_and_position_from_trig():
     a, b = rng.uniform(-np.pi, np.pi, (2, 100)).astype(np.float32)
     pair = lambda x: np.stack([np.cos(x), np.sin(x)], -1)
     # cos and sin of a sum from those of its terms, to float32 rounding.
-    np.testing.assert_allclose(np.asarray(rotate(jnp.asarray(pair(a)), jnp.asarray(pair(b)))),
-                               pair(a.astype(np.float64) + b), rtol=0, atol=3e-7)
+    np.testing.assert_allclose(
+        np.asarray(rotate(jnp.asarray(pair(a)), jnp.asarray(pair(b)))),
+        pair(a.astype(np.float64) + b),
+        rtol=0,
+        atol=3e-7,
+    )
     # Turning by (1, 0) only renormalises (to rounding), and leaves the pair
     # (1, 0) of a prismatic joint's zero offset exactly as it is.
     ident = np.broadcast_to(np.float32([1.0, 0.0]), (100, 2))
-    np.testing.assert_allclose(np.asarray(rotate(jnp.asarray(pair(a)), jnp.asarray(ident))), pair(a),
-                               rtol=0, atol=2e-7)
+    np.testing.assert_allclose(np.asarray(rotate(jnp.asarray(pair(a)), jnp.asarray(ident))), pair(a), rtol=0, atol=2e-7)
     np.testing.assert_array_equal(np.asarray(rotate(jnp.asarray(ident), jnp.asarray(ident))), ident)
     # Pairs off unit length come back to it (one Newton step): 1.01 -> 1 - 1.5e-4.
     long = rotate(jnp.asarray(1.01 * pair(a)), jnp.asarray(ident))
@@ -157,10 +173,12 @@ def test_rotate_joint_trig_and_position_from_trig():
     # (SCARA: theta3 is revolute, d4 prismatic with theta_4 = 0).
     robot = robots.scara()
     q = jnp.asarray([0.3, -1.2, 2.0, 1.5])
-    np.testing.assert_allclose(np.asarray(joint_trig(robot, q)), pair(np.float64([0.3, -1.2, 2.0, 0.0])),
-                               rtol=0, atol=1e-7)
+    np.testing.assert_allclose(
+        np.asarray(joint_trig(robot, q)), pair(np.float64([0.3, -1.2, 2.0, 0.0])), rtol=0, atol=1e-7
+    )
     # The position from the pose's own pairs is position_single's, bit for bit.
     d = robot.d + jnp.where(robot.prismatic, q, 0.0)
     tr = joint_trig(robot, q)
-    np.testing.assert_array_equal(np.asarray(position_from_trig(robot, tr[:, 0], tr[:, 1], d)),
-                                  np.asarray(position_single(robot, q)))
+    np.testing.assert_array_equal(
+        np.asarray(position_from_trig(robot, tr[:, 0], tr[:, 1], d)), np.asarray(position_single(robot, q))
+    )

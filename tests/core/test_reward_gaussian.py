@@ -63,8 +63,15 @@ def test_config_keys_reach_its_fields_and_bound_it():
 
 
 def test_a_run_pays_it_every_step():
-    cfg = tiny({"reward.kind": "gaussian", "reward.gaussian_sigma": 40.0, "experiment.episodes": 2,
-                "env.max_steps": 5, "env.tolerance": 0.01})
+    cfg = tiny(
+        {
+            "reward.kind": "gaussian",
+            "reward.gaussian_sigma": 40.0,
+            "experiment.episodes": 2,
+            "env.max_steps": 5,
+            "env.tolerance": 0.01,
+        }
+    )
     out = make_train(C.train_spec(cfg))(jax.random.key(0), C.params(cfg))
     steps, returns = np.asarray(out.steps), np.asarray(out.returns)
     # Every reward lies in (0, 1]: the return of n steps is in (0, n].

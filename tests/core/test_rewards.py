@@ -9,9 +9,21 @@ from dmarl_jax.core import rewards
 
 
 def params(**kw):
-    base = dict(goal_beta=2.0, goal_n=2.0, step_beta=2.0, step_n=2.0, step_eps=0.5, elbow_offset=10.0,
-                elbow_gain=0.1, goal_value=1.0, step_value=-0.1, fail_value=-1.0, shaping_beta=2.0,
-                shaping_n=1.0, shaping_gamma=0.9)
+    base = dict(
+        goal_beta=2.0,
+        goal_n=2.0,
+        step_beta=2.0,
+        step_n=2.0,
+        step_eps=0.5,
+        elbow_offset=10.0,
+        elbow_gain=0.1,
+        goal_value=1.0,
+        step_value=-0.1,
+        fail_value=-1.0,
+        shaping_beta=2.0,
+        shaping_n=1.0,
+        shaping_gamma=0.9,
+    )
     base.update(kw)
     return rewards.RewardParams(**{k: jnp.float32(v) for k, v in base.items()})
 

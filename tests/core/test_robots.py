@@ -27,8 +27,7 @@ def test_planar_chain_defaults_and_errors():
     assert robots.planar_3link().n_joints == 3
     r = robots.planar_chain(12)
     np.testing.assert_allclose(float(r.a.sum()), sum(robots.PLANAR_3LINK_LENGTHS), rtol=1e-6)
-    np.testing.assert_allclose(np.asarray(end_effector_position(r, jnp.zeros(12))),
-                               [23.375, 0, 0], rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(end_effector_position(r, jnp.zeros(12))), [23.375, 0, 0], rtol=1e-5)
     assert robots.planar_chain(2, continuous=False).wrap.tolist() == [False, False]
     with pytest.raises(ValueError, match="n_links"):
         robots.planar_chain(0)
@@ -39,8 +38,17 @@ def test_planar_chain_defaults_and_errors():
 
 
 def test_make_robot_checks_lengths_and_limits():
-    ok = dict(theta=[0.0], d=[0.0], a=[1.0], alpha=[0.0], prismatic=[False], lower=[-1.0], upper=[1.0],
-              wrap=[False], home=[0.0])
+    ok = dict(
+        theta=[0.0],
+        d=[0.0],
+        a=[1.0],
+        alpha=[0.0],
+        prismatic=[False],
+        lower=[-1.0],
+        upper=[1.0],
+        wrap=[False],
+        home=[0.0],
+    )
     assert robots.make_robot(**ok).n_joints == 1
     with pytest.raises(ValueError, match="one length per joint"):
         robots.make_robot(**{**ok, "a": [1.0, 2.0]})
@@ -61,17 +69,19 @@ def test_puma560_closed_form_poses():
     (0.15005, 0.4521, 1.1036)."""
     r = robots.puma560()
     assert r.n_joints == 6 and not np.any(np.asarray(r.prismatic)) and not np.any(np.asarray(r.wrap))
-    poses = {(0, 0, 0, 0, 0, 0): (0.4521, -0.15005, 1.1036),
-             (0, np.pi / 2, 0, 0, 0, 0): (-0.4318, -0.15005, 1.1239),
-             (np.pi / 2, 0, 0, 0, 0, 0): (0.15005, 0.4521, 1.1036)}
+    poses = {
+        (0, 0, 0, 0, 0, 0): (0.4521, -0.15005, 1.1036),
+        (0, np.pi / 2, 0, 0, 0, 0): (-0.4318, -0.15005, 1.1239),
+        (np.pi / 2, 0, 0, 0, 0, 0): (0.15005, 0.4521, 1.1036),
+    }
     for q, want in poses.items():
-        np.testing.assert_allclose(np.asarray(end_effector_position(r, jnp.asarray(q, jnp.float32))), want,
-                                   atol=2e-6)
+        np.testing.assert_allclose(np.asarray(end_effector_position(r, jnp.asarray(q, jnp.float32))), want, atol=2e-6)
     # The wrist joints 4 to 6 move no position.
     q = jnp.asarray([0.3, 0.2, -0.4, 0.0, 0.0, 0.0])
     p0 = np.asarray(end_effector_position(r, q))
-    np.testing.assert_allclose(np.asarray(end_effector_position(r, q.at[3:].set(jnp.asarray([1.0, -0.7, 2.0])))),
-                               p0, atol=1e-6)
+    np.testing.assert_allclose(
+        np.asarray(end_effector_position(r, q.at[3:].set(jnp.asarray([1.0, -0.7, 2.0])))), p0, atol=1e-6
+    )
     # Limits in radians, home inside them.
     np.testing.assert_allclose(np.degrees(np.asarray(r.lower)), [-160, -45, -225, -110, -100, -266], rtol=1e-6)
     np.testing.assert_allclose(np.degrees(np.asarray(r.upper)), [160, 225, 45, 170, 100, 266], rtol=1e-6)
@@ -79,13 +89,21 @@ def test_puma560_closed_form_poses():
 
 
 def test_dh_builds_any_chain_and_checks_it():
-    planar = robots.dh(a=[8.625, 8.625, 6.125], alpha=[0, 0, 0], d=[0, 0, 0], theta=[0, 0, 0], joint_types="RRR",
-                       continuous=True)
+    planar = robots.dh(
+        a=[8.625, 8.625, 6.125], alpha=[0, 0, 0], d=[0, 0, 0], theta=[0, 0, 0], joint_types="RRR", continuous=True
+    )
     for f in planar._fields:
         np.testing.assert_array_equal(np.asarray(getattr(planar, f)), np.asarray(getattr(robots.planar_3link(), f)))
-    scara = robots.dh(a=[20, 20, 0, 0], alpha=[0, np.pi, 0, 0], d=[0, 0, 0, 0], theta=[0, 0, 0, 0],
-                      joint_types="RRRP", upper=[np.pi, np.pi, np.pi, 2.0], lower=[-np.pi, -np.pi, -np.pi, 0.0],
-                      home=[0, 0, 0, 2.0])
+    scara = robots.dh(
+        a=[20, 20, 0, 0],
+        alpha=[0, np.pi, 0, 0],
+        d=[0, 0, 0, 0],
+        theta=[0, 0, 0, 0],
+        joint_types="RRRP",
+        upper=[np.pi, np.pi, np.pi, 2.0],
+        lower=[-np.pi, -np.pi, -np.pi, 0.0],
+        home=[0, 0, 0, 2.0],
+    )
     for f in scara._fields:
         np.testing.assert_array_equal(np.asarray(getattr(scara, f)), np.asarray(getattr(robots.scara(), f)))
     # A prismatic joint's default range is [0, 1], its default home 0.

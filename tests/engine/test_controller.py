@@ -15,13 +15,22 @@ from dmarl_jax.train import greedy
 
 def small_cfg(**sections):
     # The planar protocol, shortened: 40 episodes learn the 9 planar goal-index states well enough.
-    raw = {"experiment": {"name": "ctl", "seed": 0, "restarts": 6, "episodes": 40},
-           "robot": {"name": "planar_3link"},
-           "env": {"max_steps": 300, "tolerance": 1.0, "goal": "annulus", "goal_r_low": 8.98,
-                   "goal_r_high": 23.375, "first_quadrant": True, "goal_z": 0.0},
-           "actions": {"step": 0.02},
-           "reward": {"kind": "continuous", "beta": 1.0, "n": 2.0},
-           "agent": {"alpha": 0.3, "gamma": 0.9, "epsilon": 0.01}}
+    raw = {
+        "experiment": {"name": "ctl", "seed": 0, "restarts": 6, "episodes": 40},
+        "robot": {"name": "planar_3link"},
+        "env": {
+            "max_steps": 300,
+            "tolerance": 1.0,
+            "goal": "annulus",
+            "goal_r_low": 8.98,
+            "goal_r_high": 23.375,
+            "first_quadrant": True,
+            "goal_z": 0.0,
+        },
+        "actions": {"step": 0.02},
+        "reward": {"kind": "continuous", "beta": 1.0, "n": 2.0},
+        "agent": {"alpha": 0.3, "gamma": 0.9, "epsilon": 0.01},
+    }
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     return C.validate(raw)
@@ -97,10 +106,16 @@ def test_train_rejects_a_sweep():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("over", [{"agent.architecture": "centralized"}, {"agent.learner": "lenient"},
-                                  {"agent.learner": "expected_sarsa", "agent.tie_break": "first"},
-                                  {"env.kinematics": "rotated"}],
-                         ids=["centralized", "lenient", "expected_sarsa", "rotated"])
+@pytest.mark.parametrize(
+    "over",
+    [
+        {"agent.architecture": "centralized"},
+        {"agent.learner": "lenient"},
+        {"agent.learner": "expected_sarsa", "agent.tie_break": "first"},
+        {"env.kinematics": "rotated"},
+    ],
+    ids=["centralized", "lenient", "expected_sarsa", "rotated"],
+)
 def test_every_architecture_and_learner_replays_its_own_tables(over):
     """The controller reads tables through the config's architecture: its
     greedy policy reaches the goals that a greedy replay of the same tables
@@ -118,6 +133,7 @@ def test_every_architecture_and_learner_replays_its_own_tables(over):
 
 
 # -- choosing the restart ----------------------------------------------------------------
+
 
 def test_select_restart_ranks_on_the_last_episodes_only():
     # Restart 0 is best over the first 20 episodes (and over all 30); restart 1 over the last 10.
@@ -143,9 +159,7 @@ def test_select_restart_prefers_the_success_rate_over_steps():
 
 def test_select_restart_breaks_equal_rates_by_the_mean_steps_of_the_last_episodes():
     success = np.ones((3, 12), bool)
-    steps = np.array([[1, 1] + [20] * 10,
-                      [100, 100] + [10, 28] * 5,
-                      [1, 1] + [30] * 10])
+    steps = np.array([[1, 1] + [20] * 10, [100, 100] + [10, 28] * 5, [1, 1] + [30] * 10])
     # Last 10 episodes: 20, 19 and 30 steps on average.
     assert control.select_restart(success, steps) == 1
     # All 12: (2 + 200) / 12 = 16.8, (200 + 190) / 12 = 32.5, (2 + 300) / 12 = 25.2.
@@ -164,6 +178,7 @@ def test_select_restart_breaks_full_ties_by_the_lowest_index():
 
 
 # -- controller files --------------------------------------------------------------------
+
 
 def _blank(cfg=None, fill=0.0):
     cfg = cfg or small_cfg()
@@ -237,6 +252,7 @@ def test_save_is_atomic(tmp_path, monkeypatch):
 
 # -- the size of a rollout over many goals ---------------------------------------------
 
+
 def _shape_bytes(tree) -> int:
     return sum(int(np.prod(x.shape)) * np.dtype(x.dtype).itemsize for x in jax.tree.leaves(tree))
 
@@ -254,8 +270,9 @@ def test_goal_bytes_are_the_rollouts_outputs(robot, record, chained):
     q0 = jax.ShapeDtypeStruct((J,) if chained else (G, J), np.float32)
     keys = jax.random.split(jax.random.key(0), G)
     one = jax.eval_shape(greedy.rollouts(spec, "first", record, chained), q, params, goals, q0, keys)
-    many = jax.eval_shape(greedy.rollouts(spec, "first", record, chained, over_tables=True),
-                          qs, params, goals, q0, keys)
+    many = jax.eval_shape(
+        greedy.rollouts(spec, "first", record, chained, over_tables=True), qs, params, goals, q0, keys
+    )
     assert control.goal_bytes(spec, record)["output"] * G == _shape_bytes(one)
     assert control.goal_bytes(spec, record, tables=R)["output"] * G == _shape_bytes(many)
     # By hand: steps, success, final distance, the final pose and the path.
@@ -282,8 +299,7 @@ def test_check_goals_bounds_the_results_on_the_host_and_the_time():
     spec = C.train_spec(small_cfg())  # step limit 300
     out = control.goal_bytes(spec)["output"]
     with pytest.raises(control.PlanError, match=r"--gif-goals 11: the results .*allowed: at most 10$"):
-        control.check_goals(spec, 11, flag="--gif-goals", memory_budget=1e18, host_free=2 * 10 * out + 1,
-                            max_hours=1e9)
+        control.check_goals(spec, 11, flag="--gif-goals", memory_budget=1e18, host_free=2 * 10 * out + 1, max_hours=1e9)
     # One hour at 5e5 steps/s is 1.8e9 steps: 3e6 goals of two 300-step episodes.
     kw = dict(memory_budget=1e18, host_free=1e18, max_hours=1.0, episodes_per_goal=2)
     assert control.check_goals(spec, 3_000_000, **kw)["max_goals"] == 3_000_000

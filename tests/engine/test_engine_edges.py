@@ -53,18 +53,26 @@ def complete_folder(out: Path, arrays=None, edit=lambda meta: None) -> dict:
     """A complete folder of two experiments: ``a`` (2 settings x 3 restarts) and ``b``
     (1 setting x 2 restarts), 4 episodes. Returns the arrays written."""
     if arrays is None:
-        arrays = {"a.steps": np.arange(24, dtype=np.int32).reshape(2, 3, 4),
-                  "b.steps": np.full((1, 2, 4), 7, np.int32)}
-    rows = [{"experiment": "a", "setting": 0, "mean": 1.5}, {"experiment": "a", "setting": 1, "mean": 2.0},
-            {"experiment": "b", "setting": 0, "mean": "-"}]
+        arrays = {"a.steps": np.arange(24, dtype=np.int32).reshape(2, 3, 4), "b.steps": np.full((1, 2, 4), 7, np.int32)}
+    rows = [
+        {"experiment": "a", "setting": 0, "mean": 1.5},
+        {"experiment": "a", "setting": 1, "mean": 2.0},
+        {"experiment": "b", "setting": 0, "mean": "-"},
+    ]
     text = files.csv_text(rows)
     record, npz = store.final_record(text, arrays)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.csv").write_text(text)
     (out / "results.npz").write_bytes(npz)
-    meta = {"version": store.META_VERSION, "complete": True, "files": record,
-            "experiments": [{"name": "a", "settings": [{}, {}], "restarts": 3},
-                            {"name": "b", "settings": [{}], "restarts": 2}]}
+    meta = {
+        "version": store.META_VERSION,
+        "complete": True,
+        "files": record,
+        "experiments": [
+            {"name": "a", "settings": [{}, {}], "restarts": 3},
+            {"name": "b", "settings": [{}], "restarts": 2},
+        ],
+    }
     edit(meta)
     write_json(out / "meta.json", meta)
     return arrays
@@ -77,15 +85,19 @@ def test_a_complete_folder_of_two_experiments_of_other_shapes_reads_back(tmp_pat
     assert sorted(got["arrays"]) == ["a.steps", "b.steps"]
     for k, v in arrays.items():
         np.testing.assert_array_equal(got["arrays"][k], v)
-    assert got["summary"] == [{"experiment": "a", "setting": 0, "mean": 1.5},
-                              {"experiment": "a", "setting": 1, "mean": 2.0},
-                              {"experiment": "b", "setting": 0, "mean": "-"}]
+    assert got["summary"] == [
+        {"experiment": "a", "setting": 0, "mean": 1.5},
+        {"experiment": "a", "setting": 1, "mean": 2.0},
+        {"experiment": "b", "setting": 0, "mean": "-"},
+    ]
     rec = got["meta"]["files"]
     assert rec["summary.csv"]["rows"] == 3 and rec["summary.csv"]["columns"] == ["experiment", "setting", "mean"]
     assert rec["summary.csv"]["sha256"] == sha((tmp_path / "summary.csv").read_bytes())
     assert rec["results.npz"]["sha256"] == sha((tmp_path / "results.npz").read_bytes())
-    assert rec["results.npz"]["arrays"] == {"a.steps": {"shape": [2, 3, 4], "dtype": "int32"},
-                                            "b.steps": {"shape": [1, 2, 4], "dtype": "int32"}}
+    assert rec["results.npz"]["arrays"] == {
+        "a.steps": {"shape": [2, 3, 4], "dtype": "int32"},
+        "b.steps": {"shape": [1, 2, 4], "dtype": "int32"},
+    }
 
 
 def test_a_complete_meta_json_without_its_experiments_is_refused(tmp_path):
@@ -137,13 +149,14 @@ def test_sha256sums_lines_that_are_not_a_digest_and_a_name_are_ignored(tmp_path)
     st = store.FolderStore(tmp_path)
     st.dir.mkdir()
     good = "0123456789abcdef" * 4
-    lines = [good + "  ok.npz",
-             "abc123  short.npz",                  # too short
-             "X" * 64 + "  capital.npz",           # not hex
-             good.upper() + "  upper.npz",         # hex, but not as sha256sum writes it
-             good + " one-space.npz",              # one space
-             good + "  ",                          # no name
-             ]
+    lines = [
+        good + "  ok.npz",
+        "abc123  short.npz",  # too short
+        "X" * 64 + "  capital.npz",  # not hex
+        good.upper() + "  upper.npz",  # hex, but not as sha256sum writes it
+        good + " one-space.npz",  # one space
+        good + "  ",  # no name
+    ]
     (st.dir / store.SUMS).write_bytes(b"\xff\xfe\x00 not text\n" + "\n".join(lines).encode() + b"\n")
     assert st.sums() == {"ok.npz": good}
     assert store.FolderStore(tmp_path / "nowhere").sums() == {}
@@ -191,8 +204,12 @@ def test_saved_configs_carry_their_place_and_name(tmp_path):
 
 
 def test_resume_restores_only_the_configs_that_differ(tmp_path):
-    m = {"experiments": [{"name": "first", "config": "first.toml", "text": "a = 1\n"},
-                         {"name": "second", "config": "second.toml", "text": "b = 2\n"}]}
+    m = {
+        "experiments": [
+            {"name": "first", "config": "first.toml", "text": "a = 1\n"},
+            {"name": "second", "config": "second.toml", "text": "b = 2\n"},
+        ]
+    }
     folder.write_configs(tmp_path, ["first", "second"], ["a = 1\n", "b = 2\n"])
     logged = []
     got = folder.resume_config_paths(tmp_path, m, logged.append)
@@ -230,11 +247,26 @@ def test_the_manifest_records_each_experiments_layout(tmp_path):
     p = plan_mod.plan([cfg], chunk_runs=2)
     m = folder.manifest(p, ["text of run"], code="abc")
     # 2 settings x 2 restarts = 4 runs in one group, chunks of 2: 2 chunks.
-    assert m == {"version": folder.MANIFEST_VERSION, "kind": "sweep", "plan_id": p.id, "code": "abc",
-                 "experiments": [{"name": "run", "hash": p.experiments[0].hash, "config": "run.toml",
-                                  "text": "text of run", "settings": 2, "restarts": 2,
-                                  "groups": [{"group": 0, "settings": 2, "runs": 4, "chunk_runs": 2, "chunks": 2}]}],
-                 "chunks": 2, "estimate": p.estimate, "shard": None}
+    assert m == {
+        "version": folder.MANIFEST_VERSION,
+        "kind": "sweep",
+        "plan_id": p.id,
+        "code": "abc",
+        "experiments": [
+            {
+                "name": "run",
+                "hash": p.experiments[0].hash,
+                "config": "run.toml",
+                "text": "text of run",
+                "settings": 2,
+                "restarts": 2,
+                "groups": [{"group": 0, "settings": 2, "runs": 4, "chunk_runs": 2, "chunks": 2}],
+            }
+        ],
+        "chunks": 2,
+        "estimate": p.estimate,
+        "shard": None,
+    }
     assert m["estimate"]["runs"] == 4
     # Shard 1 of 3 holds setting 1 only: 2 runs in one chunk.
     sharded = plan_mod.plan([cfg], chunk_runs=2, shard=(1, 3))
@@ -250,31 +282,53 @@ def test_a_merge_manifest_reads_back(tmp_path):
     cfg = tiny()
     merged = [ExperimentResult(cfg=cfg, overrides=[{}], arrays={}, compile_s=0.0, run_s=0.0, run_steps=0)]
     m = shards_mod.merge_manifest([tmp_path / "s0", "s1"], merged)
-    assert m == {"version": folder.MANIFEST_VERSION, "kind": "merge",
-                 "merged_from": [str(tmp_path / "s0"), os.path.abspath("s1")],
-                 "experiments": [{"name": "run", "config": "run.toml", "text": C.dumps(cfg)}]}
+    assert m == {
+        "version": folder.MANIFEST_VERSION,
+        "kind": "merge",
+        "merged_from": [str(tmp_path / "s0"), os.path.abspath("s1")],
+        "experiments": [{"name": "run", "config": "run.toml", "text": C.dumps(cfg)}],
+    }
     write_json(tmp_path / "manifest.json", m)
     assert folder.read_manifest(tmp_path) == m
 
 
 def sweep_manifest(**changes) -> dict:
-    m = {"version": folder.MANIFEST_VERSION, "kind": "sweep", "plan_id": "p", "code": "c", "shard": None,
-         "experiments": [{"name": "run", "config": "run.toml", "text": "t", "hash": "h", "groups": []}]}
+    m = {
+        "version": folder.MANIFEST_VERSION,
+        "kind": "sweep",
+        "plan_id": "p",
+        "code": "c",
+        "shard": None,
+        "experiments": [{"name": "run", "config": "run.toml", "text": "t", "hash": "h", "groups": []}],
+    }
     m.update(changes)
     return m
 
 
-@pytest.mark.parametrize("what, m", [
-    ("another kind", sweep_manifest(kind="other", merged_from=[])),
-    ("a sweep without its plan", {k: v for k, v in sweep_manifest().items() if k != "plan_id"}),
-    ("experiments not a list", sweep_manifest(experiments={"name": "run"})),
-    ("an experiment without its text", sweep_manifest(experiments=[{"name": "run", "config": "run.toml",
-                                                                    "hash": "h", "groups": []}])),
-    ("a sweep's experiment without its groups", sweep_manifest(experiments=[{"name": "run", "config": "run.toml",
-                                                                             "text": "t", "hash": "h"}])),
-    ("a merge without its shards", {"version": folder.MANIFEST_VERSION, "kind": "merge",
-                                    "experiments": [{"name": "run", "config": "run.toml", "text": "t"}]}),
-])
+@pytest.mark.parametrize(
+    "what, m",
+    [
+        ("another kind", sweep_manifest(kind="other", merged_from=[])),
+        ("a sweep without its plan", {k: v for k, v in sweep_manifest().items() if k != "plan_id"}),
+        ("experiments not a list", sweep_manifest(experiments={"name": "run"})),
+        (
+            "an experiment without its text",
+            sweep_manifest(experiments=[{"name": "run", "config": "run.toml", "hash": "h", "groups": []}]),
+        ),
+        (
+            "a sweep's experiment without its groups",
+            sweep_manifest(experiments=[{"name": "run", "config": "run.toml", "text": "t", "hash": "h"}]),
+        ),
+        (
+            "a merge without its shards",
+            {
+                "version": folder.MANIFEST_VERSION,
+                "kind": "merge",
+                "experiments": [{"name": "run", "config": "run.toml", "text": "t"}],
+            },
+        ),
+    ],
+)
 def test_read_manifest_refuses_a_manifest_lacking_what_the_library_writes(tmp_path, what, m):
     write_json(tmp_path / "manifest.json", m)
     with pytest.raises(folder.DamagedManifestError, match="lacks entries the library writes"):
@@ -306,20 +360,39 @@ def shard_folder(out: Path, cfg: dict, k: int, n: int, run_s: float, extra: dict
     success[:, :, 1:] = True
     # total_steps names each run's setting in the whole sweep: 100 + its index.
     index = np.arange(k, len(grids.expand(cfg)), n)
-    arrays = {f"{name}.success": success, f"{name}.steps": np.where(success, 5, 25).astype(np.int32),
-              f"{name}.total_steps": np.repeat(100 + index[:, None], R, axis=1).astype(np.int32),
-              **{f"{name}.{a}": v for a, v in (extra or {}).items()}}
+    arrays = {
+        f"{name}.success": success,
+        f"{name}.steps": np.where(success, 5, 25).astype(np.int32),
+        f"{name}.total_steps": np.repeat(100 + index[:, None], R, axis=1).astype(np.int32),
+        **{f"{name}.{a}": v for a, v in (extra or {}).items()},
+    }
     out.mkdir(parents=True)
     folder.write_configs(out, [name], [C.dumps(cfg)])
     text = files.csv_text([{"experiment": name, "setting": i} for i in range(S)])
     record, npz = store.final_record(text, arrays)
     (out / "summary.csv").write_text(text)
     (out / "results.npz").write_bytes(npz)
-    write_json(out / "meta.json", {
-        "version": store.META_VERSION, "complete": True, "shard": f"{k}/{n}", "files": record,
-        "experiments": [{"name": name, "settings": settings, "restarts": R, "episodes": K,
-                         "config_sha256": sha((out / f"{name}.toml").read_bytes()),
-                         "compile_s": 1.0 + k, "run_s": run_s, "run_steps": 7 * S * R + k}]})
+    write_json(
+        out / "meta.json",
+        {
+            "version": store.META_VERSION,
+            "complete": True,
+            "shard": f"{k}/{n}",
+            "files": record,
+            "experiments": [
+                {
+                    "name": name,
+                    "settings": settings,
+                    "restarts": R,
+                    "episodes": K,
+                    "config_sha256": sha((out / f"{name}.toml").read_bytes()),
+                    "compile_s": 1.0 + k,
+                    "run_s": run_s,
+                    "run_steps": 7 * S * R + k,
+                }
+            ],
+        },
+    )
 
 
 @pytest.fixture
@@ -339,8 +412,20 @@ def test_a_merged_folders_meta_json(tmp_path, shards):
     merged, names = shards_mod.merge_into(out, shards, ["dmarl_jax.sweep", "--merge"], REPORT)
     assert names == ["0/2", "1/2"]
     meta = store.read_meta(out)
-    assert set(meta) == {"version", "complete", "command", "merged_from", "shards", "compile_s", "run_s",
-                         "plots", "plot_errors", "files", "experiments", "finished"}
+    assert set(meta) == {
+        "version",
+        "complete",
+        "command",
+        "merged_from",
+        "shards",
+        "compile_s",
+        "run_s",
+        "plots",
+        "plot_errors",
+        "files",
+        "experiments",
+        "finished",
+    }
     assert meta["complete"] is True and meta["version"] == store.META_VERSION
     assert meta["command"] == ["dmarl_jax.sweep", "--merge"]
     assert meta["merged_from"] == [os.path.abspath(s) for s in shards] and meta["shards"] == ["0/2", "1/2"]
@@ -412,8 +497,18 @@ def test_rebuild_sources_orders_the_saved_configs_and_reads_the_recorded_plan(tm
     folder.write_configs(tmp_path, ["first", "second"], ["a = 1\n", "b = 2\n"])
     # A config saved by a sweep of three experiments, left over: not part of this one.
     (tmp_path / "old.toml").write_text(folder.config_file_text(1, 3, "old", "c = 3\n"))
-    write_json(tmp_path / "meta.json", {"version": store.META_VERSION, "complete": False, "plan_id": "p",
-                                        "code": "c", "shard": "1/2", "chunk_runs": {"first-0": 4}, "other": 1})
+    write_json(
+        tmp_path / "meta.json",
+        {
+            "version": store.META_VERSION,
+            "complete": False,
+            "plan_id": "p",
+            "code": "c",
+            "shard": "1/2",
+            "chunk_runs": {"first-0": 4},
+            "other": 1,
+        },
+    )
     paths, recorded = folder.rebuild_sources(tmp_path)
     assert paths == [str(tmp_path / "first.toml"), str(tmp_path / "second.toml")]
     assert recorded == {"plan_id": "p", "code": "c", "shard": "1/2", "chunk_runs": {"first-0": 4}}

@@ -19,13 +19,15 @@ def test_a_grid_compiles_once_per_static_shape(monkeypatch):
     cfg = C.set_value(smoke(), "env.max_steps", 37)
     original = execute.make_train_batch
     chex.clear_trace_counter()
-    monkeypatch.setattr(execute, "make_train_batch",
-                        lambda spec, **kw: chex.assert_max_traces(original(spec, **kw), n=1))
+    monkeypatch.setattr(
+        execute, "make_train_batch", lambda spec, **kw: chex.assert_max_traces(original(spec, **kw), n=1)
+    )
     before = execute.COMPILE_COUNT
     small = execute.run_experiment(cfg, chunk_runs=4)  # 4 settings x 4 restarts: 4 chunks
     assert execute.COMPILE_COUNT == before + 1
-    big = C.set_sweep_value(cfg, "grid", {"agent.alpha": [0.1, 0.2, 0.5, 0.9], "reward.n": [1.0, 2.0, 3.0]},
-                               source="test")
+    big = C.set_sweep_value(
+        cfg, "grid", {"agent.alpha": [0.1, 0.2, 0.5, 0.9], "reward.n": [1.0, 2.0, 3.0]}, source="test"
+    )
     res = execute.run_experiment(big, chunk_runs=4)  # 12 settings, same shapes: no new compile
     assert execute.COMPILE_COUNT == before + 1
     assert res.arrays["steps"].shape == (12, 4, 5)
@@ -33,8 +35,7 @@ def test_a_grid_compiles_once_per_static_shape(monkeypatch):
     assert len({res.arrays["returns"][i].tobytes() for i in range(12)}) == 12
     np.testing.assert_array_equal(small.arrays["steps"][0], res.arrays["steps"][0])
     # A swept static key makes one program per value.
-    two = C.set_sweep_value(cfg, "grid", {"env.max_steps": [37, 38], "agent.alpha": [0.1, 0.5]},
-                               source="test")
+    two = C.set_sweep_value(cfg, "grid", {"env.max_steps": [37, 38], "agent.alpha": [0.1, 0.5]}, source="test")
     p = plan_mod.plan([two], chunk_runs=4)
     assert [len(g.settings) for g in p.groups] == [2, 2]
 
@@ -57,5 +58,3 @@ def test_adding_settings_or_restarts_leaves_existing_results_unchanged():
         j = where[json.dumps(sorted(ov.items()))]
         for k, v in a.arrays.items():
             np.testing.assert_array_equal(v[i], b.arrays[k][j][:4], err_msg=f"{ov} {k}")
-
-

@@ -30,12 +30,15 @@ def test_check_new_accepts_only_new_empty_or_its_own_half_started_folders(tmp_pa
         folder.check_new(tmp_path / "file")
 
 
-@pytest.mark.parametrize("name, content", [
-    ("smoke.toml", None),  # the user's own config, kept in the folder later given as --out
-    ("notes.tmp", "mine"),  # a user's file with a temporary-looking name
-    (".lock", "not empty"),
-    ("data.csv", "a,b\n"),
-])
+@pytest.mark.parametrize(
+    "name, content",
+    [
+        ("smoke.toml", None),  # the user's own config, kept in the folder later given as --out
+        ("notes.tmp", "mine"),  # a user's file with a temporary-looking name
+        (".lock", "not empty"),
+        ("data.csv", "a,b\n"),
+    ],
+)
 def test_check_new_refuses_a_folder_holding_a_file_it_did_not_write(tmp_path, name, content):
     out = tmp_path / "mine"
     out.mkdir()

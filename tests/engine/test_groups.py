@@ -28,9 +28,16 @@ def grid_cfg() -> dict:
     grid, so the sweep's order alternates the groups: (0.1, 3), (0.1, 4),
     (0.5, 3), (0.5, 4). Random (``joints``) goals, and a tolerance that
     episodes reach in a few steps, so that runs differ in their steps."""
-    return tiny({"experiment.restarts": R, "experiment.seed": SEED, "experiment.episodes": 5,
-                 "env.tolerance": 6.0, "env.max_steps": 40},
-                sweep={"grid": {"agent.alpha": [0.1, 0.5], "observation.joint_bins": [3, 4]}})
+    return tiny(
+        {
+            "experiment.restarts": R,
+            "experiment.seed": SEED,
+            "experiment.episodes": 5,
+            "env.tolerance": 6.0,
+            "env.max_steps": 40,
+        },
+        sweep={"grid": {"agent.alpha": [0.1, 0.5], "observation.joint_bins": [3, 4]}},
+    )
 
 
 @functools.cache
@@ -42,8 +49,9 @@ def setting_keys(sid: int) -> np.ndarray:
     """[R, 2] key data of a setting's restarts, by the engine's documented
     rule fold_in(fold_in(key(seed), setting id), restart), written out here."""
     base = jax.random.key(SEED)
-    return np.stack([np.asarray(jax.random.key_data(jax.random.fold_in(jax.random.fold_in(base, sid), r)))
-                     for r in range(R)])
+    return np.stack(
+        [np.asarray(jax.random.key_data(jax.random.fold_in(jax.random.fold_in(base, sid), r))) for r in range(R)]
+    )
 
 
 def test_the_groups_interleave_in_the_sweep_order():

@@ -24,10 +24,13 @@ def test_forced_plan_and_estimate():
     assert est["q_tables"] == 3 * 27 * 5 * 4 and est["logs"] == 5 * 17 and est["device"] > est["state"]
 
 
-@pytest.mark.parametrize("agent,q_bytes", [
-    ({"architecture": "centralized"}, 27 * 5 ** 3 * 4),  # one table: 27 states x 125 joint actions
-    ({"learner": "lenient"}, 3 * 27 * 5 * 4),  # per-joint tables, plus temperatures of that size
-])
+@pytest.mark.parametrize(
+    "agent,q_bytes",
+    [
+        ({"architecture": "centralized"}, 27 * 5**3 * 4),  # one table: 27 states x 125 joint actions
+        ({"learner": "lenient"}, 3 * 27 * 5 * 4),  # per-joint tables, plus temperatures of that size
+    ],
+)
 def test_estimate_counts_the_learners_own_tables(agent, q_bytes):
     """The memory plan sizes the tables the run really carries: the
     centralized table, and the lenient learner's temperatures (on the device,

@@ -38,8 +38,11 @@ def test_mesh_and_round_trip_on_this_process_devices():
 
 def test_distributed_settings_from_flags_or_environment():
     env = {"JAX_COORDINATOR_ADDRESS": "10.0.0.1:9999", "JAX_NUM_PROCESSES": "4", "JAX_PROCESS_ID": "3"}
-    assert sharding.distributed_settings(environ=env) == {"coordinator_address": "10.0.0.1:9999",
-                                                         "num_processes": 4, "process_id": 3}
+    assert sharding.distributed_settings(environ=env) == {
+        "coordinator_address": "10.0.0.1:9999",
+        "num_processes": 4,
+        "process_id": 3,
+    }
     # A flag wins over its variable.
     assert sharding.distributed_settings(process_id=1, environ=env)["process_id"] == 1
     assert sharding.distributed_settings(environ={}) == {}  # JAX detects the cluster

@@ -16,8 +16,11 @@ def test_unfinished_folders_are_refused_unless_asked(tmp_path):
         store_mod.load(tmp_path)
     files.atomic_write_text(tmp_path / "meta.json", files.json_text({"version": 2, "complete": False}))
     assert not store_mod.is_complete(tmp_path)
-    assert store_mod.load(tmp_path, allow_incomplete=True) == {"summary": [], "arrays": {},
-                                                               "meta": {"version": 2, "complete": False}}
+    assert store_mod.load(tmp_path, allow_incomplete=True) == {
+        "summary": [],
+        "arrays": {},
+        "meta": {"version": 2, "complete": False},
+    }
 
 
 def test_a_chunk_of_another_plan_is_computed_again(tmp_path):
@@ -30,15 +33,18 @@ def test_a_chunk_of_another_plan_is_computed_again(tmp_path):
     assert store.load("e-0-1", "plan-a", 4) is None
 
 
-@pytest.mark.parametrize("text, needle", [
-    ('{"complete": tr', r"is unreadable \(JSONDecodeError"),  # truncated
-    ("[1, 2]", "holds a JSON list, not the object"),
-    ('"complete"', "holds a JSON str"),
-    ('{"complete": true}', "is not the file the library wrote"),  # no seal: not its own
-    (files.json_text({"version": 2, "complete": False}).replace("false", "true"), "is not the file"),  # edited
-    (files.json_text({"complete": True}), "lacks the key 'version'"),
-    (files.json_text({"version": 1, "complete": True}), "has version 1; this dmarl_jax reads version 2"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ('{"complete": tr', r"is unreadable \(JSONDecodeError"),  # truncated
+        ("[1, 2]", "holds a JSON list, not the object"),
+        ('"complete"', "holds a JSON str"),
+        ('{"complete": true}', "is not the file the library wrote"),  # no seal: not its own
+        (files.json_text({"version": 2, "complete": False}).replace("false", "true"), "is not the file"),  # edited
+        (files.json_text({"complete": True}), "lacks the key 'version'"),
+        (files.json_text({"version": 1, "complete": True}), "has version 1; this dmarl_jax reads version 2"),
+    ],
+)
 def test_a_damaged_meta_json_is_named_never_read(tmp_path, text, needle):
     (tmp_path / "meta.json").write_text(text)
     with pytest.raises(store_mod.CorruptResultsError, match=rf"meta\.json {needle}.*--resume"):
@@ -88,12 +94,14 @@ def test_final_files_are_checked_against_their_record(tmp_path):
 def test_a_record_that_disagrees_with_the_plan_is_refused(tmp_path):
     # A meta.json whose record matches its files but not its experiments' settings x restarts.
     rows = [{"experiment": "e", "setting": 0}]
-    _final_folder(tmp_path, rows, {"e.steps": np.zeros((1, 2, 4), np.int32)},
-                  [{"name": "e", "settings": [{}], "restarts": 3}])
+    _final_folder(
+        tmp_path, rows, {"e.steps": np.zeros((1, 2, 4), np.int32)}, [{"name": "e", "settings": [{}], "restarts": 3}]
+    )
     with pytest.raises(store_mod.CorruptResultsError, match=r"array 'e\.steps' has shape \(1, 2, 4\)"):
         store_mod.load(tmp_path)
-    _final_folder(tmp_path, rows, {"e.steps": np.zeros((2, 3, 4), np.int32)},
-                  [{"name": "e", "settings": [{}, {}], "restarts": 3}])
+    _final_folder(
+        tmp_path, rows, {"e.steps": np.zeros((2, 3, 4), np.int32)}, [{"name": "e", "settings": [{}, {}], "restarts": 3}]
+    )
     with pytest.raises(store_mod.CorruptResultsError, match=r"summary\.csv has 1 rows .* the sweep wrote 2 rows"):
         store_mod.load(tmp_path)
 

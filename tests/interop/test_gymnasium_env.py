@@ -51,23 +51,34 @@ def _wrappers(env):
 
 @pytest.mark.slow
 def test_import_dmarl_jax_leaves_gymnasium_out_and_the_module_id_form_registers():
-    code = ("import sys, dmarl_jax; assert 'gymnasium' not in sys.modules\n"
-            "import gymnasium\n"
-            "assert 'dmarl_jax/paper_scara-v0' not in gymnasium.registry\n"
-            "env = gymnasium.make('dmarl_jax.interop.gymnasium_env:dmarl_jax/paper_scara-v0')\n"
-            "assert type(env.unwrapped).__name__ == 'ReachGymEnv' and env.unwrapped.gymnax_env.name == 'paper_scara'\n"
-            "assert 'dmarl_jax/puma560-v0' in gymnasium.registry\n")
-    done = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True,
-                          env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=120, check=False)
+    code = (
+        "import sys, dmarl_jax; assert 'gymnasium' not in sys.modules\n"
+        "import gymnasium\n"
+        "assert 'dmarl_jax/paper_scara-v0' not in gymnasium.registry\n"
+        "env = gymnasium.make('dmarl_jax.interop.gymnasium_env:dmarl_jax/paper_scara-v0')\n"
+        "assert type(env.unwrapped).__name__ == 'ReachGymEnv' and env.unwrapped.gymnax_env.name == 'paper_scara'\n"
+        "assert 'dmarl_jax/puma560-v0' in gymnasium.registry\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-W", "error", "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "JAX_PLATFORMS": "cpu"},
+        timeout=120,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr
 
 
-@pytest.mark.parametrize("name, overrides", [
-    ("paper_planar", {}),
-    ("paper_scara", {}),
-    ("puma560", {}),
-    ("puma560", {"observation": {"kind": "continuous"}}),
-])
+@pytest.mark.parametrize(
+    "name, overrides",
+    [
+        ("paper_planar", {}),
+        ("paper_scara", {}),
+        ("puma560", {}),
+        ("puma560", {"observation": {"kind": "continuous"}}),
+    ],
+)
 def test_gymnasium_make_passes_the_env_checker(name, overrides):
     env = gymnasium.make(f"dmarl_jax/{name}-v0", **overrides)
     inner = env.unwrapped
@@ -86,8 +97,9 @@ def test_gymnasium_make_passes_the_env_checker(name, overrides):
     obs, r, term, trunc, info = env.step(env.action_space.sample())
     assert type(r) is float and type(term) is bool and type(trunc) is bool
     assert set(info) == {"distance", "pos", "is_success"} and info["pos"].shape == (3,)
-    np.testing.assert_allclose(info["distance"], np.linalg.norm(info["pos"] - np.asarray(inner.state.goal)),
-                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        info["distance"], np.linalg.norm(info["pos"] - np.asarray(inner.state.goal)), rtol=1e-5, atol=1e-5
+    )
 
 
 def test_the_same_seed_gives_the_same_episode_and_the_documented_goal():
@@ -104,7 +116,7 @@ def test_the_same_seed_gives_the_same_episode_and_the_documented_goal():
     assert not np.array_equal(goals[0], goals[1]) and not np.array_equal(goals[0], goals[4])
     # The key chain of the module's docstring, from Gymnasium's seeding and ReachEnv.reset_env.
     gx, p = dmarl_jax.make("paper_planar")
-    w = seeding.np_random(4)[0].integers(0, 2 ** 32, size=2, dtype=np.uint32)
+    w = seeding.np_random(4)[0].integers(0, 2**32, size=2, dtype=np.uint32)
     base = jax.random.fold_in(jax.random.key(w[0]), w[1])
     for k in (0, 1):
         _, st = gx.reset_env(jax.random.split(jax.random.fold_in(base, k))[1], p)
@@ -175,8 +187,9 @@ def test_the_env_truncates_once_at_its_own_limit_or_a_time_limit():
 
 
 def _vector(num_envs=5, **over):
-    venv = gymnasium.make_vec("dmarl_jax/paper_planar-v0", num_envs=num_envs,
-                              vectorization_mode="vector_entry_point", **{**WIDE, **over})
+    venv = gymnasium.make_vec(
+        "dmarl_jax/paper_planar-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", **{**WIDE, **over}
+    )
     assert isinstance(venv, ReachVectorEnv) and venv.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
     return venv
 
@@ -189,8 +202,9 @@ def test_the_vector_env_is_gymnasiums_sync_vector_env_of_single_envs_in_same_ste
     a seed, and a reset with a list of seeds."""
     B = 5
     venv = _vector(B)
-    sync = SyncVectorEnv([lambda: ReachGymEnv("paper_planar", **WIDE) for _ in range(B)],
-                         autoreset_mode=AutoresetMode.SAME_STEP)
+    sync = SyncVectorEnv(
+        [lambda: ReachGymEnv("paper_planar", **WIDE) for _ in range(B)], autoreset_mode=AutoresetMode.SAME_STEP
+    )
     assert venv.single_action_space == sync.single_action_space and venv.action_space == sync.action_space
     assert venv.single_observation_space == sync.single_observation_space
     assert venv.observation_space == sync.observation_space

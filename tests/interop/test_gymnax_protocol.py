@@ -98,8 +98,9 @@ def test_the_continuous_observation_against_numpy(name):
         goal = np.asarray(st.goal, np.float64)
         reach = reach_bound(robot)
         travel = 2 * (q - robot.lower) / np.maximum(robot.upper - robot.lower, 1e-12) - 1
-        joints = np.stack([np.where(robot.prismatic, travel, np.cos(q)),
-                           np.where(robot.prismatic, 0.0, np.sin(q))], -1).ravel()
+        joints = np.stack(
+            [np.where(robot.prismatic, travel, np.cos(q)), np.where(robot.prismatic, 0.0, np.sin(q))], -1
+        ).ravel()
         want = np.concatenate([joints, pos / reach, goal / reach, (goal - pos) / reach])
         np.testing.assert_allclose(got, want, atol=2e-6)
         assert bool(space.contains(jnp.asarray(got, jnp.float32)))
@@ -125,8 +126,7 @@ def test_gymnax_wrappers_drive_64_envs_for_thousands_of_steps():
     2,000 random steps: every completed episode's length and return agree
     with the steps and rewards counted here, no episode outlives the step
     limit, and every observation lies in the space."""
-    env, p = dmarl_jax.make("paper_planar", observation={"kind": "continuous"}, env={"max_steps": 60,
-                                                                                     "tolerance": 3.0})
+    env, p = dmarl_jax.make("paper_planar", observation={"kind": "continuous"}, env={"max_steps": 60, "tolerance": 3.0})
     wrapped = LogWrapper(FlattenObservationWrapper(env))
     space = wrapped.observation_space(p)
     assert isinstance(space, gx_spaces.Box) and space.shape == (15,)
@@ -138,16 +138,25 @@ def test_gymnax_wrappers_drive_64_envs_for_thousands_of_steps():
         k_act, k_step = jax.random.split(key)
         act = jax.vmap(env.action_space(p).sample)(jax.random.split(k_act, n))
         obs, st, r, term, trunc, info = jax.vmap(wrapped.step, in_axes=(0, 0, 0, None))(
-            jax.random.split(k_step, n), st, act, None)
+            jax.random.split(k_step, n), st, act, None
+        )
         ret, length = ret + r, length + 1
         done = term | trunc
-        out = (done, info["returned_episode_lengths"], info["returned_episode_returns"], length, ret,
-               jax.vmap(space.contains)(obs), term & trunc)
+        out = (
+            done,
+            info["returned_episode_lengths"],
+            info["returned_episode_returns"],
+            length,
+            ret,
+            jax.vmap(space.contains)(obs),
+            term & trunc,
+        )
         return (st, jnp.where(done, 0.0, ret), jnp.where(done, 0, length)), out
 
     init = (st, jnp.zeros(n), jnp.zeros(n, jnp.int32))
     _, (done, lens, rets, my_len, my_ret, inside, both) = jax.jit(
-        lambda c: jax.lax.scan(body, c, jax.random.split(jax.random.key(1), 2000)))(init)
+        lambda c: jax.lax.scan(body, c, jax.random.split(jax.random.key(1), 2000))
+    )(init)
     done = np.asarray(done)
     assert done.sum() > 500 and np.asarray(inside).all() and not np.asarray(both).any()
     np.testing.assert_array_equal(np.asarray(lens)[done], np.asarray(my_len)[done])

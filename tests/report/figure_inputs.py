@@ -11,13 +11,20 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def tiny_cfg(robot="planar_3link", **sections):
-    raw = {"experiment": {"name": f"tiny_{robot}", "restarts": 3, "episodes": 6},
-           "robot": {"name": robot},
-           "env": {"max_steps": 30, "tolerance": 3.0, "goal": "annulus", "first_quadrant": True,
-                   "goal_r_low": 10.0 if robot == "planar_3link" else 22.0,
-                   "goal_r_high": 20.0 if robot == "planar_3link" else 36.0},
-           "actions": {"step": 0.05},
-           "agent": {"epsilon": 0.1}}
+    raw = {
+        "experiment": {"name": f"tiny_{robot}", "restarts": 3, "episodes": 6},
+        "robot": {"name": robot},
+        "env": {
+            "max_steps": 30,
+            "tolerance": 3.0,
+            "goal": "annulus",
+            "first_quadrant": True,
+            "goal_r_low": 10.0 if robot == "planar_3link" else 22.0,
+            "goal_r_high": 20.0 if robot == "planar_3link" else 36.0,
+        },
+        "actions": {"step": 0.05},
+        "agent": {"epsilon": 0.1},
+    }
     for k, v in sections.items():
         raw.setdefault(k, {}).update(v)
     if robot == "planar_3link":

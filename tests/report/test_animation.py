@@ -27,5 +27,6 @@ def test_animate_arm_gif(tmp_path, robot_name):
 def test_animate_arm_refuses_empty_paths(tmp_path):
     robot = C.make_robot(tiny_cfg())
     with pytest.raises(ValueError, match="every path is empty"):
-        animation.animate_arm(robot, np.full((1, 3, 3), np.nan, np.float32), np.zeros((1, 3), np.float32),
-                              tmp_path / "arm.gif")
+        animation.animate_arm(
+            robot, np.full((1, 3, 3), np.nan, np.float32), np.zeros((1, 3), np.float32), tmp_path / "arm.gif"
+        )

@@ -221,8 +221,7 @@ def test_batched_equals_looping_over_runs(name):
     steps = np.where(success, rng.integers(10, 30, size=(S, R, K)), 400)
     got = M.episodes_to_convergence(success, steps, name)
     assert got.shape == (S, R)
-    looped = [[int(M.episodes_to_convergence(success[i, r], steps[i, r], name)) for r in range(R)]
-              for i in range(S)]
+    looped = [[int(M.episodes_to_convergence(success[i, r], steps[i, r], name)) for r in range(R)] for i in range(S)]
     assert got.tolist() == looped
     assert got.tolist() == [[BRUTE[name](success[i, r], steps[i, r], {}) for r in range(R)] for i in range(S)]
 
@@ -270,7 +269,7 @@ def bf_streak(success, streak=3):
     K = len(s)
     k = min(streak, K)
     for e in range(K - k + 1):
-        if all(s[e:e + k]):
+        if all(s[e : e + k]):
             return e
     return NEVER
 
@@ -289,11 +288,11 @@ def bf_plateau(success, steps, window=10, factor=1.25, min_rate=0.5):
     st = [int(v) for v in steps]
     K = len(s)
     w = min(window, K)
-    if sum(s[K - w:]) / w < min_rate:
+    if sum(s[K - w :]) / w < min_rate:
         return NEVER
-    limit = factor * bf_median(st[K - w:])
+    limit = factor * bf_median(st[K - w :])
     for e in range(K - w + 1):
-        if all(sum(st[t:t + w]) / w <= limit for t in range(e, K - w + 1)):
+        if all(sum(st[t : t + w]) / w <= limit for t in range(e, K - w + 1)):
             return e
     return NEVER
 
@@ -320,19 +319,29 @@ def random_curves(n, seed):
             onset = int(rng.integers(0, K + 1))
             p = np.where(np.arange(K) < onset, rng.choice([0.0, 0.1, 0.3]), rng.choice([0.7, 0.85, 0.9, 0.95, 1.0]))
         success = rng.uniform(size=K) < p
-        steps = np.where(success, rng.integers(10, 41, size=K), np.where(rng.uniform(size=K) < 0.8, 400,
-                                                                         rng.integers(40, 400, size=K)))
+        steps = np.where(
+            success,
+            rng.integers(10, 41, size=K),
+            np.where(rng.uniform(size=K) < 0.8, 400, rng.integers(40, 400, size=K)),
+        )
         out.append((success, steps))
     return out
 
 
 PARAMS = {
-    "sustained_success": [{"window": w, "min_rate": r} for w in (1, 3, 5, 7, 10, 15, 25)
-                          for r in (0.1, 0.28, 1 / 3, 0.5, 0.56, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0)],
+    "sustained_success": [
+        {"window": w, "min_rate": r}
+        for w in (1, 3, 5, 7, 10, 15, 25)
+        for r in (0.1, 0.28, 1 / 3, 0.5, 0.56, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0)
+    ],
     "success_thereafter": [{"min_tail": m} for m in (1, 2, 3, 5, 8, 12)],
     "first_streak": [{"streak": k} for k in (1, 2, 3, 4, 6, 10)],
-    "steps_plateau": [{"window": w, "factor": f, "min_rate": r} for w in (1, 4, 5, 10, 15)
-                      for f in (1.0, 1.1, 1.25, 2.0) for r in (0.0, 0.5, 0.7, 1.0)],
+    "steps_plateau": [
+        {"window": w, "factor": f, "min_rate": r}
+        for w in (1, 4, 5, 10, 15)
+        for f in (1.0, 1.1, 1.25, 2.0)
+        for r in (0.0, 0.5, 0.7, 1.0)
+    ],
 }
 
 
@@ -362,9 +371,12 @@ def test_brute_force_on_random_curves_batched():
     onset = rng.integers(0, K, size=(S, R, 1))
     success = rng.uniform(size=(S, R, K)) < np.where(np.arange(K) < onset, 0.2, 0.9)
     steps = np.where(success, rng.integers(10, 30, size=(S, R, K)), 400)
-    for name, kw in [("sustained_success", {"window": 7, "min_rate": 0.85}), ("success_thereafter", {"min_tail": 3}),
-                     ("first_streak", {"streak": 4}),
-                     ("steps_plateau", {"window": 8, "factor": 1.1, "min_rate": 0.7})]:
+    for name, kw in [
+        ("sustained_success", {"window": 7, "min_rate": 0.85}),
+        ("success_thereafter", {"min_tail": 3}),
+        ("first_streak", {"streak": 4}),
+        ("steps_plateau", {"window": 8, "factor": 1.1, "min_rate": 0.7}),
+    ]:
         got = M.DEFINITIONS[name].fn(success, steps, **kw)
         want = [[BRUTE[name](success[i, r], steps[i, r], kw) for r in range(R)] for i in range(S)]
         assert got.tolist() == want, name

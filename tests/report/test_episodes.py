@@ -29,8 +29,9 @@ def finished(tmp_path_factory):
     grid.write_text(C.dumps(C.with_overrides(smoke(), {"experiment.restarts": 2})))
     solo.write_text(C.dumps(tiny({"experiment.name": "solo"})))
     out = base / "run"
-    assert sweep.main(["--config", str(grid), "--config", str(solo), "--out", str(out), "--quiet",
-                       "--devices", "1"]) == 0
+    assert (
+        sweep.main(["--config", str(grid), "--config", str(solo), "--out", str(out), "--quiet", "--devices", "1"]) == 0
+    )
     return out
 
 
@@ -54,8 +55,16 @@ def test_every_row_is_its_episode_in_results_npz(finished):
     assert [e["name"] for e in exps] == ["smoke", "solo"] and len(exps[0]["settings"]) == 4
     per_episode = ["success", "steps", "final_distance", "returns", "start_distance"]
     assert all(arrays[f"{e['name']}.{k}"].ndim == 3 for e in exps for k in per_episode)
-    assert list(table) == ["experiment", "setting", "agent.alpha", "reward.n", "restart", "episode", *per_episode,
-                           "episodes_to_convergence"]
+    assert list(table) == [
+        "experiment",
+        "setting",
+        "agent.alpha",
+        "reward.n",
+        "restart",
+        "episode",
+        *per_episode,
+        "episodes_to_convergence",
+    ]
     n = sum(arrays[f"{e['name']}.steps"].size for e in exps)
     assert n == 4 * 2 * 5 + 2 * 4 and all(len(col) == n for col in table.values())
     assert table["setting"].dtype == table["restart"].dtype == table["episode"].dtype == np.int64
@@ -67,8 +76,7 @@ def test_every_row_is_its_episode_in_results_npz(finished):
         S, R, K = arrays[f"{name}.steps"].shape
         for s in range(S):
             for r in range(R):
-                conv = metrics.episodes_to_convergence(arrays[f"{name}.success"][s, r],
-                                                       arrays[f"{name}.steps"][s, r])
+                conv = metrics.episodes_to_convergence(arrays[f"{name}.success"][s, r], arrays[f"{name}.steps"][s, r])
                 for k in range(K):
                     assert (table["experiment"][i], table["setting"][i]) == (name, s)
                     assert (table["restart"][i], table["episode"][i]) == (r, k)
@@ -106,8 +114,14 @@ def test_an_unfinished_folder_has_no_table(finished, tmp_path):
 def result(overrides, success, steps=None, **arrays):
     cfg = C.validate({"experiment": {"name": "t", "restarts": success.shape[1], "episodes": success.shape[2]}})
     steps = np.where(success, 10, 400).astype(np.int32) if steps is None else steps
-    return ExperimentResult(cfg=cfg, overrides=overrides, arrays={"success": success, "steps": steps, **arrays},
-                            compile_s=0.0, run_s=0.0, run_steps=0)
+    return ExperimentResult(
+        cfg=cfg,
+        overrides=overrides,
+        arrays={"success": success, "steps": steps, **arrays},
+        compile_s=0.0,
+        run_s=0.0,
+        run_steps=0,
+    )
 
 
 def test_episodes_to_convergence_under_each_definition():
@@ -129,12 +143,32 @@ def test_episodes_to_convergence_under_each_definition():
 
 def test_swept_values_are_typed_by_column_and_missing_where_unset():
     s = np.ones((3, 1, 2), bool)
-    res = result([{"agent.alpha": 0.5, "observation.joint_bins": 4, "env.first_quadrant": True,
-                   "reward.kind": "continuous", "robot.links": [1.0, 2.0]},
-                  {"agent.alpha": 1, "observation.joint_bins": 8, "env.first_quadrant": False,
-                   "reward.kind": "sparse", "robot.links": [3.0]},
-                  {"agent.alpha": 0.25, "observation.joint_bins": 16, "env.first_quadrant": True,
-                   "reward.kind": "shaped", "robot.links": [2.0]}], s)
+    res = result(
+        [
+            {
+                "agent.alpha": 0.5,
+                "observation.joint_bins": 4,
+                "env.first_quadrant": True,
+                "reward.kind": "continuous",
+                "robot.links": [1.0, 2.0],
+            },
+            {
+                "agent.alpha": 1,
+                "observation.joint_bins": 8,
+                "env.first_quadrant": False,
+                "reward.kind": "sparse",
+                "robot.links": [3.0],
+            },
+            {
+                "agent.alpha": 0.25,
+                "observation.joint_bins": 16,
+                "env.first_quadrant": True,
+                "reward.kind": "shaped",
+                "robot.links": [2.0],
+            },
+        ],
+        s,
+    )
     t = episodes.episode_table(res)
     assert t["agent.alpha"].dtype == np.float64 and list(t["agent.alpha"][::2]) == [0.5, 1.0, 0.25]
     assert t["observation.joint_bins"].dtype == np.int64 and list(t["observation.joint_bins"][::2]) == [4, 8, 16]
@@ -161,12 +195,14 @@ def test_results_without_per_episode_arrays_are_refused():
     with pytest.raises(EpisodeTableError, match="expected a results folder"):
         episodes.episode_table(42)
     # Arrays of another shape (per run, traces) are not columns.
-    t = episodes.episode_table(result([{}], s, total_steps=np.ones((1, 2), np.int32),
-                                      trace_q=np.zeros((1, 2, 4, 5, 3), np.int32)))
+    t = episodes.episode_table(
+        result([{}], s, total_steps=np.ones((1, 2), np.int32), trace_q=np.zeros((1, 2, 4, 5, 3), np.int32))
+    )
     assert "total_steps" not in t and "trace_q" not in t and len(t["steps"]) == 6
 
 
 # -- files ----------------------------------------------------------------------------
+
 
 def test_csv_reads_back_with_the_csv_module(finished, tmp_path):
     table = episodes.episode_table(finished)
@@ -256,10 +292,12 @@ def test_to_pandas_without_pandas_says_how_to_get_it(monkeypatch):
 def test_the_format_comes_from_the_suffix_or_is_named(tmp_path):
     assert episodes.table_format("a.csv") == "csv" and episodes.table_format("a.PARQUET") == "parquet"
     assert episodes.table_format("a.dat", "parquet") == "parquet" and episodes.table_format(None) == "csv"
-    for path, fmt, match in [("a.txt", None, "allowed suffixes: .csv, .parquet"),
-                             ("a", None, "a name without a suffix"),
-                             ("a.csv", "xlsx", "allowed: csv, parquet"),
-                             ("a.csv", "parquet", "a .csv name but the format asked is parquet")]:
+    for path, fmt, match in [
+        ("a.txt", None, "allowed suffixes: .csv, .parquet"),
+        ("a", None, "a name without a suffix"),
+        ("a.csv", "xlsx", "allowed: csv, parquet"),
+        ("a.csv", "parquet", "a .csv name but the format asked is parquet"),
+    ]:
         with pytest.raises(EpisodeTableError, match=match) as err:
             episodes.write_episode_table(tmp_path / path, {"setting": np.arange(2)}, format=fmt)
         assert len(str(err.value).splitlines()) == 1
@@ -267,10 +305,19 @@ def test_the_format_comes_from_the_suffix_or_is_named(tmp_path):
 
 
 def test_a_file_the_library_did_not_write_is_never_replaced(tmp_path):
-    table = {"experiment": np.array(["t", "t"]), "setting": np.arange(2), "restart": np.zeros(2, int),
-             "episode": np.arange(2), "success": np.ones(2, bool), "episodes_to_convergence": np.zeros(2, int)}
-    mine = {"notes.csv": b"experiment,setting\nmine,1\n", "data.parquet": b"PAR1 not really",
-            "plain.csv": b"\xff\xfe binary"}
+    table = {
+        "experiment": np.array(["t", "t"]),
+        "setting": np.arange(2),
+        "restart": np.zeros(2, int),
+        "episode": np.arange(2),
+        "success": np.ones(2, bool),
+        "episodes_to_convergence": np.zeros(2, int),
+    }
+    mine = {
+        "notes.csv": b"experiment,setting\nmine,1\n",
+        "data.parquet": b"PAR1 not really",
+        "plain.csv": b"\xff\xfe binary",
+    }
     for name, data in mine.items():
         (tmp_path / name).write_bytes(data)
         assert not episodes.is_episode_table(tmp_path / name)

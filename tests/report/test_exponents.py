@@ -28,12 +28,13 @@ def stat(mean, low, high, converged=1.0):
 
 # -- shapes ----------------------------------------------------------------------------
 
+
 def test_curves_are_eq_4_and_5(planar):
     p = C.params(planar).env.reward
     d = np.array([0.0, 0.5, 1.0, 2.0, 10.0, 40.0])
     ns = [0.0, 0.5, 2.0, 5.0]
-    want_goal = np.array([1.0 / (1.0 + d ** n) for n in ns])  # beta = 1; numpy's 0**0 is 1, as eq. (4)'s
-    want_pun = np.array([-(d ** n) for n in ns])
+    want_goal = np.array([1.0 / (1.0 + d**n) for n in ns])  # beta = 1; numpy's 0**0 is 1, as eq. (4)'s
+    want_pun = np.array([-(d**n) for n in ns])
     np.testing.assert_allclose(X.goal_curves(p, d, ns), want_goal, rtol=1e-5)
     np.testing.assert_allclose(X.punishment_curves(p, d, ns), want_pun, rtol=1e-5, atol=1e-30)
 
@@ -43,14 +44,14 @@ def test_goal_range_punishment_growth_and_bonus(planar):
     # On [0, 1]: 1 / (1 + d**n) runs from 1 (d = 0) to 1/2 (d = 1) for n > 0, and is 1/2 for n = 0.
     assert X.goal_range(p, 1.0, [0.0, 1.0, 3.0]) == pytest.approx((0.5, 1.0))
     assert X.goal_range(p, 1.0, [0.0]) == pytest.approx((0.5, 0.5))
-    np.testing.assert_allclose(X.punishment_growth(p, [0.5, 1.0, 2.0, 5.0]), [10 ** 0.5, 10.0, 100.0, 1e5],
-                               rtol=1e-5)
+    np.testing.assert_allclose(X.punishment_growth(p, [0.5, 1.0, 2.0, 5.0]), [10**0.5, 10.0, 100.0, 1e5], rtol=1e-5)
     # The bonus at d = tol = 1 is 1/2; one step at d = 10 costs step_beta * 100.
     assert float(X.bonus_per_step(p, 1.0, 10.0)) == pytest.approx(0.005, rel=1e-5)
     np.testing.assert_allclose(X.bonus_per_step(p, 1.0, [2.0, 10.0], step_beta=0.1), [1.25, 0.05], rtol=1e-5)
 
 
 # -- statistics ---------------------------------------------------------------------------
+
 
 def test_censored_summary_counts_never_as_K():
     K = 20
@@ -66,9 +67,13 @@ def test_censored_summary_counts_never_as_K():
 
 
 def test_summaries_is_one_censored_summary_per_setting():
-    res = SimpleNamespace(overrides=[{"a": 1}, {"a": 2}],
-                          arrays={"success": np.stack([np.ones((2, 12), bool), np.zeros((2, 12), bool)]),
-                                  "steps": np.full((2, 2, 12), 7)})
+    res = SimpleNamespace(
+        overrides=[{"a": 1}, {"a": 2}],
+        arrays={
+            "success": np.stack([np.ones((2, 12), bool), np.zeros((2, 12), bool)]),
+            "steps": np.full((2, 2, 12), 7),
+        },
+    )
     out = X.summaries(res)
     assert [s["mean_censored"] for s in out] == [0.0, 12.0]
 
@@ -82,8 +87,11 @@ def test_disjoint_and_detectably():
 
 
 def test_setting_index():
-    ovs = [{"reward.n": 0.0, "reward.step_beta": 1.0}, {"reward.n": 2.0, "reward.step_beta": 0.1},
-           {"reward.n": 2.0, "reward.step_beta": 1.0}]
+    ovs = [
+        {"reward.n": 0.0, "reward.step_beta": 1.0},
+        {"reward.n": 2.0, "reward.step_beta": 0.1},
+        {"reward.n": 2.0, "reward.step_beta": 1.0},
+    ]
     assert X.setting_index(ovs, {"reward.n": 2.0}) == 1
     assert X.setting_index(ovs, {"reward.n": 2.0, "reward.step_beta": 1.0}) == 2
     with pytest.raises(ValueError, match="no setting"):
@@ -91,8 +99,16 @@ def test_setting_index():
 
 
 def test_convergence_table():
-    s = {"converged": 0.5, "mean": 12.25, "ci_low": 3.0, "ci_high": 20.0, "mean_censored": 16.0,
-         "cens_low": 9.5, "cens_high": 22.0, "success_rate": 0.75}
+    s = {
+        "converged": 0.5,
+        "mean": 12.25,
+        "ci_low": 3.0,
+        "ci_high": 20.0,
+        "mean_censored": 16.0,
+        "cens_low": 9.5,
+        "cens_high": 22.0,
+        "success_rate": 0.75,
+    }
     text = X.convergence_table({"n": ["0", "10"], "reward": ["a", "bb"]}, [s, s], success=True)
     lines = text.splitlines()
     assert len(lines) == 3
@@ -104,6 +120,7 @@ def test_convergence_table():
 
 
 # -- beta as a common scale ---------------------------------------------------------------
+
 
 def test_divergence():
     ref = np.array([[5, 6, 7], [9, 9, 9]])
@@ -134,6 +151,7 @@ def test_common_scale_runs_refuses_what_beta_cannot_scale(planar):
 
 # -- text ---------------------------------------------------------------------------------
 
+
 def test_labels_and_ci_text():
     assert X.ci_text(stat(52.14, 38.5, 65.25)) == "52.1 [38.5, 65.2]"
     assert X.setting_label({"reward.n": 2.0, "reward.step_beta": 1e-4}) == "n = 2, eq. (5) beta 0.0001"
@@ -157,8 +175,10 @@ def test_shapes_and_bonus_paragraphs():
 def test_sweep_paragraph():
     ovs = [{"reward.n": n, "reward.step_beta": 1.0} for n in (0.0, 2.0, 5.0)]
     text = X.sweep_paragraph("planar", [stat(80, 70, 90), stat(50, 40, 60), stat(45, 35, 55)], ovs, 1, 30)
-    assert text.startswith("**planar, n x beta.** Censored mean episodes to convergence ranges from 45.0 [35.0, 55.0]"
-                           " (n = 5, eq. (5) beta 1) to 80.0 [70.0, 90.0] (n = 0, eq. (5) beta 1) over 3 settings")
+    assert text.startswith(
+        "**planar, n x beta.** Censored mean episodes to convergence ranges from 45.0 [35.0, 55.0]"
+        " (n = 5, eq. (5) beta 1) to 80.0 [70.0, 90.0] (n = 0, eq. (5) beta 1) over 3 settings"
+    )
     assert "the reference n = 2, eq. (5) beta 1 gives 50.0 [40.0, 60.0]" in text
     assert text.endswith("1 of 2 settings differ detectably: faster none; slower n = 0, eq. (5) beta 1.")
     same = X.sweep_paragraph("scara", [stat(50, 40, 60)] * 3, ovs, 1, 30)
@@ -176,8 +196,11 @@ def test_common_beta_paragraph():
 
 
 def test_noise_paragraph():
-    text = X.noise_paragraph("the planar protocol (n = 2, beta = 1)",
-                             {"section 2": stat(56.8, 43.6, 69.1), "section 4": stat(40.9, 29.8, 52.7)}, 30)
+    text = X.noise_paragraph(
+        "the planar protocol (n = 2, beta = 1)",
+        {"section 2": stat(56.8, 43.6, 69.1), "section 4": stat(40.9, 29.8, 52.7)},
+        30,
+    )
     assert text.startswith("**Noise.** The planar protocol (n = 2, beta = 1) ran 2 times above")
     assert "56.8 [43.6, 69.1] (section 2), 40.9 [29.8, 52.7] (section 4)" in text
     assert "A spread of 15.9 episodes" in text and "30 restarts cannot resolve" in text
@@ -193,7 +216,8 @@ def test_kinds_paragraph_reads_the_claim():
     assert both.endswith("(The protocol's elbow-rule reward: 55.0 [45.0, 65.0], 60% converged.)")
     part = X.kinds_paragraph("scara", labels[1:], [cont, same, slow])
     assert "(not detectably different)" in part and "elbow-rule" not in part
-    assert ("holds only in part here: discrete (1, -1, -1) is detectably slower, the other discrete reward is not."
-            in part)
+    assert (
+        "holds only in part here: discrete (1, -1, -1) is detectably slower, the other discrete reward is not." in part
+    )
     none = X.kinds_paragraph("scara", labels[1:], [cont, same, fast])
     assert "(faster)" in none and "the data do not support the paper's claim" in none

@@ -103,10 +103,14 @@ def test_path_ratio_and_sign_flips_hand_computed():
 
 def summary_curves():
     """Four runs of K = 12 episodes; successful episodes take 10 + their index steps, failed ones 400."""
-    success = np.stack([curve("111111111111"),   # first_streak: 0
-                        curve("000011100001"),   # 4 (episodes 4-6)
-                        curve("010110111011"),   # 6 (episodes 6-8)
-                        curve("110110110110")])  # never: streaks of 2 only
+    success = np.stack(
+        [
+            curve("111111111111"),  # first_streak: 0
+            curve("000011100001"),  # 4 (episodes 4-6)
+            curve("010110111011"),  # 6 (episodes 6-8)
+            curve("110110110110"),
+        ]
+    )  # never: streaks of 2 only
     steps = np.where(success, 10 + np.arange(12), 400)
     return success, steps
 
@@ -156,9 +160,7 @@ def test_summarize_nothing_converged():
 
 
 def test_best_run_is_the_first_to_converge():
-    success = np.array([[0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
-                        [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
-                        [0] * 12], bool)
+    success = np.array([[0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1], [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1], [0] * 12], bool)
     steps = np.where(success, 10, 100)
     assert M.best_run(success, steps) == 1
     # Nobody converged: the highest success rate.

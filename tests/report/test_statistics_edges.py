@@ -25,12 +25,15 @@ def curve(pattern):
 
 def result(success, steps, experiment=None, **sections):
     """An ExperimentResult of [S, R, K] curves under a config built from ``sections``."""
-    raw = {"experiment": {"name": "t", "restarts": success.shape[1], "episodes": success.shape[2],
-                          **(experiment or {})}, **sections}
+    raw = {
+        "experiment": {"name": "t", "restarts": success.shape[1], "episodes": success.shape[2], **(experiment or {})},
+        **sections,
+    }
     cfg = C.validate(raw)
     overrides, _ = setting_configs(cfg)
-    return ExperimentResult(cfg=cfg, overrides=overrides, arrays={"success": success, "steps": steps},
-                            compile_s=0.0, run_s=0.0, run_steps=0)
+    return ExperimentResult(
+        cfg=cfg, overrides=overrides, arrays={"success": success, "steps": steps}, compile_s=0.0, run_s=0.0, run_steps=0
+    )
 
 
 def printed(fn, *args, **kw) -> list[str]:
@@ -89,11 +92,15 @@ def loop_ci(values, n_boot, seed, level=0.95):
 
 def streak_curves():
     """Five runs of K = 12; first_streak (3 in a row) converges at 0, 4, 7 and 1; the last run never."""
-    success = np.stack([curve("111111111111"),
-                        curve("010011100000"),
-                        curve("000100011100"),
-                        curve("011100000000"),
-                        curve("110110110110")])
+    success = np.stack(
+        [
+            curve("111111111111"),
+            curve("010011100000"),
+            curve("000100011100"),
+            curve("011100000000"),
+            curve("110110110110"),
+        ]
+    )
     return success, np.where(success, 15, 400)
 
 
@@ -105,7 +112,7 @@ def spread_curves():
     success = np.zeros((len(STARTS), 200), bool)
     for r, c in enumerate(STARTS):
         if c >= 0:
-            success[r, c:c + 3] = True
+            success[r, c : c + 3] = True
         success[r, (c + 5) % 200] = True  # a lone success after it: not a streak
     return success, np.where(success, 15, 400)
 
@@ -124,8 +131,7 @@ def test_summarize_interval_is_the_bootstrap_of_the_converged_runs_with_2000_res
 def test_summarize_reads_0_1_integer_curves_as_booleans():
     success, steps = streak_curves()
     as_int = success.astype(np.int64)
-    got, want = M.summarize(as_int, steps, "first_streak", last=4), M.summarize(success, steps, "first_streak",
-                                                                                 last=4)
+    got, want = M.summarize(as_int, steps, "first_streak", last=4), M.summarize(success, steps, "first_streak", last=4)
     assert got == want
     # The last 4 episodes (8..11) hold 4 + 0 + 2 + 0 + 2 successes, each of 15 steps.
     assert got["final_steps"] == 15.0 and got["final_success_rate"] == pytest.approx(8 / 20)
@@ -148,8 +154,12 @@ def test_summary_rows_name_the_experiment_and_write_swept_lists_as_json():
     K = 12
     s = np.zeros((2, 2, K), bool)
     s[0] = True
-    res = result(s, np.where(s, 20, 400), experiment={"name": "steps_sweep"},
-                 sweep={"grid": {"actions.step": [[0.1, 0.1, 0.1], [0.2, 0.25, 0.2]]}})
+    res = result(
+        s,
+        np.where(s, 20, 400),
+        experiment={"name": "steps_sweep"},
+        sweep={"grid": {"actions.step": [[0.1, 0.1, 0.1], [0.2, 0.25, 0.2]]}},
+    )
     rows = tables.summary_rows(res)
     assert [r["experiment"] for r in rows] == ["steps_sweep", "steps_sweep"]
     assert [r["setting"] for r in rows] == [0, 1]
@@ -185,18 +195,36 @@ def ranking_result():
     s = np.zeros((3, 2, 12), bool)
     s[0] = True
     s[2, 0, 2:] = True
-    sweep = {"settings": [{"agent.alpha": 0.1, "agent.gamma": 0.9}, {"agent.alpha": 0.2},
-                          {"agent.alpha": 0.3, "agent.gamma": 0.8}]}
+    sweep = {
+        "settings": [
+            {"agent.alpha": 0.1, "agent.gamma": 0.9},
+            {"agent.alpha": 0.2},
+            {"agent.alpha": 0.3, "agent.gamma": 0.8},
+        ]
+    }
     return result(s, np.where(s, 10, 400), experiment={"name": "rank_me"}, sweep=sweep)
 
 
 def test_print_ranking_columns_read_back():
     lines = printed(tables.print_ranking, ranking_result())
     assert lines[0] == ""
-    assert lines[1] == ("rank_me (planar_3link): best 3 of 3 settings x 2 restarts, by mean episodes to "
-                        "convergence under sustained_success (cens.: never-converged runs counted as 12)")
-    assert lines[2].split() == ["rank", "setting", "cens.", "mean", "median", "best", "conv.", "95%", "CI",
-                                "agent.alpha", "agent.gamma"]
+    assert lines[1] == (
+        "rank_me (planar_3link): best 3 of 3 settings x 2 restarts, by mean episodes to "
+        "convergence under sustained_success (cens.: never-converged runs counted as 12)"
+    )
+    assert lines[2].split() == [
+        "rank",
+        "setting",
+        "cens.",
+        "mean",
+        "median",
+        "best",
+        "conv.",
+        "95%",
+        "CI",
+        "agent.alpha",
+        "agent.gamma",
+    ]
     assert lines[3] == "-" * len(lines[2])
     # Ranked by the censored mean: 0 (setting 0), (2 + 12) / 2 = 7 (setting 2), 12 (setting 1).
     assert lines[4].split() == ["1", "#0", "0.0", "0.0", "0.0", "0", "1.00", "[0.0,", "0.0]", "0.1", "0.9"]
@@ -219,8 +247,7 @@ def test_the_ranking_shows_the_ten_best_settings_by_default():
     S = 11
     s = np.zeros((S, 1, 3), bool)
     s[:, 0, 0] = True  # no run converges: the settings tie and keep their order
-    res = result(s, np.where(s, 10, 400), sweep={"grid": {"agent.alpha": [round(0.05 * (i + 1), 2)
-                                                                          for i in range(S)]}})
+    res = result(s, np.where(s, 10, 400), sweep={"grid": {"agent.alpha": [round(0.05 * (i + 1), 2) for i in range(S)]}})
     lines = printed(tables.print_ranking, res)
     assert "best 10 of 11 settings" in lines[1]
     rows = [ln.split() for ln in lines[4:] if ln]
@@ -235,8 +262,8 @@ def test_the_ranking_shows_the_ten_best_settings_by_default():
 def single_result(robot="planar_3link", name="t"):
     """One setting, 3 runs x 12 episodes. Episodes to convergence per run:
 
-      sustained_success   0, -, -    success_thereafter  0, -, 6
-      first_streak        0, 4, 6    steps_plateau       0, -, -
+    sustained_success   0, -, -    success_thereafter  0, -, 6
+    first_streak        0, 4, 6    steps_plateau       0, -, -
     """
     s = np.stack([curve("1" * 12), curve("000011100001"), curve("000000111111")])[None]
     return result(s, np.where(s, 20, 400), experiment={"name": name}, robot={"name": robot})
@@ -246,14 +273,42 @@ def test_print_table_of_one_setting_reads_back():
     long_name = "x" * 8 + "abcdefghijklmnopqrstuvwx"  # 32 characters; the table shows the last 24
     never = result(np.zeros((1, 3, 12), bool), np.full((1, 3, 12), 400), experiment={"name": "never"})
     lines = printed(tables.print_table, [single_result(name=long_name), single_result("puma560"), never])
-    assert lines[0].split() == ["robot", "protocol", "definition", "runs", "mean", "median", "best", "conv.",
-                                "95%", "CI", "final", "paper", "mean", "paper", "best"]
+    assert lines[0].split() == [
+        "robot",
+        "protocol",
+        "definition",
+        "runs",
+        "mean",
+        "median",
+        "best",
+        "conv.",
+        "95%",
+        "CI",
+        "final",
+        "paper",
+        "mean",
+        "paper",
+        "best",
+    ]
     assert lines[1] == "-" * len(lines[0])
     rows = [ln.split() for ln in lines[2:10]]
     tail = "abcdefghijklmnopqrstuvwx"
     # Final: the last 10 episodes hold 10 + 4 + 6 successes of 30. The paper's planar figures: 50 and 4.
-    assert rows[0] == ["planar_3link", tail, "sustained_success", "3", "0.0", "0.0", "0", "0.33",
-                       "[0.0,", "0.0]", "0.67", "50", "4"]
+    assert rows[0] == [
+        "planar_3link",
+        tail,
+        "sustained_success",
+        "3",
+        "0.0",
+        "0.0",
+        "0",
+        "0.33",
+        "[0.0,",
+        "0.0]",
+        "0.67",
+        "50",
+        "4",
+    ]
     assert rows[1][:8] == ["planar_3link", tail, "success_thereafter", "3", "3.0", "3.0", "0", "0.67"]
     assert rows[2][:8] == ["planar_3link", tail, "first_streak", "3", "3.3", "4.0", "0", "1.00"]
     assert rows[3][:8] == ["planar_3link", tail, "steps_plateau", "3", "0.0", "0.0", "0", "0.33"]
@@ -262,8 +317,9 @@ def test_print_table_of_one_setting_reads_back():
     assert [r[:3] for r in rows[4:8]] == [["puma560", "t", d] for d in M.DEFINITIONS]
     assert all(r[-2:] == ["-", "-"] for r in rows[4:8])
     # No run converged under any definition: no statistics but the fractions.
-    assert [ln.split() for ln in lines[10:14]] == [["planar_3link", "never", d, "3", "-", "-", "-", "0.00", "[-,",
-                                                    "-]", "0.00", "50", "4"] for d in M.DEFINITIONS]
+    assert [ln.split() for ln in lines[10:14]] == [
+        ["planar_3link", "never", d, "3", "-", "-", "-", "0.00", "[-,", "-]", "0.00", "50", "4"] for d in M.DEFINITIONS
+    ]
     text = "\n".join(lines)
     assert f"headline definition sustained_success: {M.DEFINITIONS['sustained_success'].text}" in text
     # No ranking for an experiment of one setting.

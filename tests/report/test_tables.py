@@ -21,8 +21,9 @@ def result(success, steps, sweep=None, definition=None):
         raw["metrics"] = {"definition": definition}
     cfg = C.validate(raw)
     overrides, _ = setting_configs(cfg)
-    return ExperimentResult(cfg=cfg, overrides=overrides, arrays={"success": success, "steps": steps},
-                            compile_s=0.0, run_s=0.0, run_steps=0)
+    return ExperimentResult(
+        cfg=cfg, overrides=overrides, arrays={"success": success, "steps": steps}, compile_s=0.0, run_s=0.0, run_steps=0
+    )
 
 
 def curves():
@@ -87,8 +88,12 @@ def two_settings():
                  all failures            - /  - /  - /  -   96, 58, 20 from episodes 0, 1, 2)
                  all failures            - /  - /  - /  -
     """
-    s = np.stack([np.stack([curve("1" * 12), curve("000011100001"), curve("000000111111")]),
-                  np.stack([curve("001111111111"), curve("0" * 12), curve("0" * 12)])])
+    s = np.stack(
+        [
+            np.stack([curve("1" * 12), curve("000011100001"), curve("000000111111")]),
+            np.stack([curve("001111111111"), curve("0" * 12), curve("0" * 12)]),
+        ]
+    )
     return s, np.where(s, 20, 400)
 
 
@@ -96,8 +101,10 @@ def test_summary_rows_by_hand():
     s, steps = two_settings()
     res = result(s, steps, {"grid": {"agent.alpha": [0.1, 0.2]}})
     rows = tables.summary_rows(res)
-    assert [(r["setting"], r["agent.alpha"], r["robot"]) for r in rows] == [(0, 0.1, "planar_3link"),
-                                                                             (1, 0.2, "planar_3link")]
+    assert [(r["setting"], r["agent.alpha"], r["robot"]) for r in rows] == [
+        (0, 0.1, "planar_3link"),
+        (1, 0.2, "planar_3link"),
+    ]
     # The headline, sustained_success: one run of three converged in each setting, at 0 and at 2.
     assert [r["definition"] for r in rows] == ["sustained_success"] * 2
     assert [r["converged"] for r in rows] == pytest.approx([1 / 3, 1 / 3])

@@ -43,10 +43,11 @@ def test_goal_within_tolerance_takes_no_step_and_paths_chain():
     assert run.path.shape == (3, 7, 3)
     for i in range(3):
         n = int(run.steps[i])
-        assert not np.isnan(run.path[i, : n + 1]).any() and np.isnan(run.path[i, n + 1:]).all()
+        assert not np.isnan(run.path[i, : n + 1]).any() and np.isnan(run.path[i, n + 1 :]).all()
         np.testing.assert_array_equal(run.path[i, n], run.q_final[i])
         if i:  # each episode starts where the last one ended
             np.testing.assert_array_equal(run.path[i, 0], run.q_final[i - 1])
     with pytest.raises(ValueError, match="tie_break"):
-        greedy.rollouts(spec, tie_break="last")(q, p.env, goals, jnp.broadcast_to(home, (3, 3)),
-                                                 jax.random.split(keys[0], 3))
+        greedy.rollouts(spec, tie_break="last")(
+            q, p.env, goals, jnp.broadcast_to(home, (3, 3)), jax.random.split(keys[0], 3)
+        )

@@ -21,8 +21,10 @@ def test_run_in_batch_of_64_equals_run_alone_bitwise():
     for i in (0, 17, 63):
         assert_same(train(keys[i], jax.tree.map(lambda x: x[i], pb)), jax.tree.map(lambda x: x[i], out))
     # jax.vmap of the one-run function agrees with the lockstep batch.
-    assert_same(jax.jit(jax.vmap(make_train(spec)))(keys[:8], jax.tree.map(lambda x: x[:8], pb)),
-                jax.tree.map(lambda x: x[:8], out))
+    assert_same(
+        jax.jit(jax.vmap(make_train(spec)))(keys[:8], jax.tree.map(lambda x: x[:8], pb)),
+        jax.tree.map(lambda x: x[:8], out),
+    )
 
 
 @pytest.mark.parametrize("lanes", [2, 5])
@@ -46,13 +48,21 @@ OPTIONS = [
     {"reward.shaping": True},
     {"reward.kind": "discrete", "reward.shaping": True},
     {"agent.architecture": "centralized"},
-    {"agent.architecture": "centralized", "agent.learner": "lenient", "reward.shaping": True,
-     "agent.tie_break": "first"},
-    {"robot.name": "scara", "agent.architecture": "centralized", "observation.joint_bins": 0,
-     "reward.kind": "authors"},
+    {
+        "agent.architecture": "centralized",
+        "agent.learner": "lenient",
+        "reward.shaping": True,
+        "agent.tie_break": "first",
+    },
+    {"robot.name": "scara", "agent.architecture": "centralized", "observation.joint_bins": 0, "reward.kind": "authors"},
     {"env.kinematics": "rotated"},
-    {"env.kinematics": "rotated", "robot.name": "scara", "observation.joint_bins": 0, "reward.kind": "authors",
-     "env.start": "continue"},
+    {
+        "env.kinematics": "rotated",
+        "robot.name": "scara",
+        "observation.joint_bins": 0,
+        "reward.kind": "authors",
+        "env.start": "continue",
+    },
 ]
 
 
@@ -73,6 +83,7 @@ def test_auto_lanes_policy():
     """One lane per run on accelerators and for small CPU batches; the
     measured CPU widths otherwise (docs/performance.md)."""
     from dmarl_jax.train import lanes as L
+
     assert L.auto_lanes(10_000, "gpu", 1) is None and L.auto_lanes(10**6, "tpu", 8) is None
     assert L.auto_lanes(L.CPU_LANES, "cpu", 1) is None
     assert L.auto_lanes(1000, "cpu", 1) == L.CPU_LANES == 64
@@ -84,6 +95,7 @@ def test_default_lanes_give_the_one_lane_per_run_numbers():
     """The default (``lanes="auto"``) picks fewer lanes than runs for a CPU
     batch above CPU_LANES, and changes no number."""
     from dmarl_jax.train import lanes as L
+
     spec, p = build(tiny({"experiment.episodes": 2}))
     n = L.CPU_LANES + 6
     keys, pb = batch(p, n, seed=3)

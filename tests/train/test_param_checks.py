@@ -52,8 +52,10 @@ def test_robot_link_lengths_of_another_length_are_refused(n):
     with refused(f"params.env.robot.a has shape ({n},), the spec needs (3,) (one per joint, spec.env.n_joints = 3)"):
         jax.jit(make_train(spec))(jax.random.key(0), bad)
     keys, pb = batch(bad, 4)
-    with refused(f"params.env.robot.a has shape (4, {n}), the spec needs (4, 3) "
-                 f"(a leading batch axis of 4 runs, then one per joint, spec.env.n_joints = 3)"):
+    with refused(
+        f"params.env.robot.a has shape (4, {n}), the spec needs (4, 3) "
+        f"(a leading batch axis of 4 runs, then one per joint, spec.env.n_joints = 3)"
+    ):
         jax.jit(make_train_batch(spec))(keys, pb)
     # Under vmap the one-run function sees one run's shapes.
     with refused(f"params.env.robot.a has shape ({n},), the spec needs (3,) (one per joint, spec.env.n_joints = 3)"):
@@ -64,8 +66,9 @@ def test_robot_link_lengths_of_another_length_are_refused(n):
 def test_increments_of_another_count_than_the_actions_are_refused(n):
     spec, p = problem()
     bad = with_env(p, increments=jnp.arange(n, dtype=jnp.float32) - 1.0)
-    with refused(f"params.env.increments has shape ({n},), the spec needs (5,) "
-                 f"(one per action, spec.env.n_actions = 5)"):
+    with refused(
+        f"params.env.increments has shape ({n},), the spec needs (5,) (one per action, spec.env.n_actions = 5)"
+    ):
         jax.jit(make_train(spec))(jax.random.key(0), bad)
 
 
@@ -74,22 +77,27 @@ def test_a_vector_where_a_scalar_hyperparameter_belongs_is_refused():
     keys, pb = batch(p, 3)
     # alpha [3, 1]: one value per run, with a stray trailing axis.
     bad = with_agent(pb, alpha=jnp.full((3, 1), 0.1, jnp.float32))
-    with refused("params.agent.alpha has shape (3, 1), the spec needs (3,) "
-                 "(a leading batch axis of 3 runs, then a scalar)"):
+    with refused(
+        "params.agent.alpha has shape (3, 1), the spec needs (3,) (a leading batch axis of 3 runs, then a scalar)"
+    ):
         jax.jit(make_train_batch(spec))(keys, bad)
 
 
-@pytest.mark.parametrize("field,value,got,need", [
-    # Observations bin a joint over [lower, upper] in the limits' dtype:
-    # float16 limits bin (and so run) differently from the same values in float32.
-    ("robot.lower", lambda r: r.lower.astype(jnp.float16), "float16", "float32"),
-    ("robot.upper", lambda r: r.upper.astype(jnp.bfloat16), "bfloat16", "float32"),
-    # The rotated kinematics combine the flags with ~ and &: bitwise on
-    # integers (a wrap flag of 2 reads as clipped there, as wrapped elsewhere),
-    # a TypeError on floats.
-    ("robot.wrap", lambda r: r.wrap.astype(jnp.int32), "int32", "bool"),
-    ("robot.prismatic", lambda r: r.prismatic.astype(jnp.float32), "float32", "bool"),
-], ids=["float16_lower", "bfloat16_upper", "int32_wrap", "float32_prismatic"])
+@pytest.mark.parametrize(
+    "field,value,got,need",
+    [
+        # Observations bin a joint over [lower, upper] in the limits' dtype:
+        # float16 limits bin (and so run) differently from the same values in float32.
+        ("robot.lower", lambda r: r.lower.astype(jnp.float16), "float16", "float32"),
+        ("robot.upper", lambda r: r.upper.astype(jnp.bfloat16), "bfloat16", "float32"),
+        # The rotated kinematics combine the flags with ~ and &: bitwise on
+        # integers (a wrap flag of 2 reads as clipped there, as wrapped elsewhere),
+        # a TypeError on floats.
+        ("robot.wrap", lambda r: r.wrap.astype(jnp.int32), "int32", "bool"),
+        ("robot.prismatic", lambda r: r.prismatic.astype(jnp.float32), "float32", "bool"),
+    ],
+    ids=["float16_lower", "bfloat16_upper", "int32_wrap", "float32_prismatic"],
+)
 def test_leaves_of_another_dtype_are_refused(field, value, got, need):
     spec, p = problem()
     bad = with_robot(p, **{field.split(".")[1]: value(p.env.robot)})
@@ -151,8 +159,10 @@ def test_keys_and_params_of_other_batch_sizes_are_refused():
     odd = with_agent(pb, epsilon=jnp.full((5,), 0.2, jnp.float32))
     with refused("params.agent.epsilon has batch size 5, the keys have batch size 4"):
         fn(keys, odd)
-    with refused("keys have shape (4,), the call needs one key, shape () "
-                 "(jax.random.key; raw key data has one more trailing axis)"):
+    with refused(
+        "keys have shape (4,), the call needs one key, shape () "
+        "(jax.random.key; raw key data has one more trailing axis)"
+    ):
         make_train(spec)(keys, p)
 
 
@@ -164,6 +174,8 @@ def test_the_engine_s_lowering_checks_the_shapes_it_traces():
     mesh = sharding.batch_mesh(1)
     bad = with_robot(group.params, a=np.asarray(group.params.env.robot.a)[:, :2])
     group_bad = plan_mod.Group(**{**group.__dict__, "params": bad})
-    with refused("params.env.robot.a has shape (2, 2), the spec needs (2, 3) "
-                 "(a leading batch axis of 2 runs, then one per joint, spec.env.n_joints = 3)"):
+    with refused(
+        "params.env.robot.a has shape (2, 2), the spec needs (2, 3) "
+        "(a leading batch axis of 2 runs, then one per joint, spec.env.n_joints = 3)"
+    ):
         execute.compile_group(group_bad, mesh, 2)

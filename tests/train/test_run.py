@@ -18,8 +18,16 @@ from dmarl_jax.train import TrainSpec, make_train
 def one_terminal_step(over=None, **kw):
     """One episode whose first step reaches the goal (tolerance > reach),
     Q initialised to 5."""
-    cfg = tiny({"experiment.episodes": 1, "env.tolerance": 100.0, "agent.q_init": 5.0, "agent.alpha": 0.5,
-                "agent.gamma": 0.9, **(over or {})})
+    cfg = tiny(
+        {
+            "experiment.episodes": 1,
+            "env.tolerance": 100.0,
+            "agent.q_init": 5.0,
+            "agent.alpha": 0.5,
+            "agent.gamma": 0.9,
+            **(over or {}),
+        }
+    )
     spec, p = build(cfg, return_q=True, **kw)
     out = jax.jit(make_train(spec))(jax.random.key(0), p)
     assert out.steps.tolist() == [1] and out.success.tolist() == [True]
@@ -47,8 +55,16 @@ def test_bootstrap_terminal_adds_gamma_q_at_the_goal():
 
 
 def test_truncation_bootstraps():
-    cfg = tiny({"experiment.episodes": 1, "env.tolerance": 1e-3, "env.max_steps": 1, "agent.q_init": 5.0,
-                "agent.alpha": 0.5, "agent.gamma": 0.9})
+    cfg = tiny(
+        {
+            "experiment.episodes": 1,
+            "env.tolerance": 1e-3,
+            "env.max_steps": 1,
+            "agent.q_init": 5.0,
+            "agent.alpha": 0.5,
+            "agent.gamma": 0.9,
+        }
+    )
     spec, p = build(cfg, return_q=True)
     out = jax.jit(make_train(spec))(jax.random.key(0), p)
     assert out.steps.tolist() == [1] and out.success.tolist() == [False]
@@ -92,7 +108,7 @@ def test_shaping_in_the_loop_adds_the_potential_difference():
 
 def test_centralized_table_shape_and_one_update():
     out, _ = one_terminal_step({"agent.architecture": "centralized", "observation.joint_bins": 2})
-    assert out.q_tables.shape == (1, 27 * 2 ** 3, 5 ** 3)
+    assert out.q_tables.shape == (1, 27 * 2**3, 5**3)
     # One agent, one (state, joint action).
     np.testing.assert_allclose(changed(out), [5.0 + 0.5 * (float(out.returns[0]) - 5.0)], rtol=1e-6)
 
@@ -106,8 +122,15 @@ def test_first_tie_break_walks_through_the_actions_of_a_fresh_table():
     0), then lowers Q(s, 0); step 2 takes 0, picks 1; step 3 takes 1, picks
     1 (Q(s, 1) is lowered after the pick); step 4 takes 1. Each joint moves
     by -2, -2, -1, -1 units of 0.15."""
-    over = {"experiment.episodes": 1, "env.max_steps": 4, "env.tolerance": 1e-3, "agent.epsilon": 0.0,
-            "agent.tie_break": "first", "observation.joint_bins": 0, "observation.dead_zone": 1000.0}
+    over = {
+        "experiment.episodes": 1,
+        "env.max_steps": 4,
+        "env.tolerance": 1e-3,
+        "agent.epsilon": 0.0,
+        "agent.tie_break": "first",
+        "observation.joint_bins": 0,
+        "observation.dead_zone": 1000.0,
+    }
     spec, p = build(tiny(over), trace_episodes=(0,))
     out = jax.jit(make_train(spec))(jax.random.key(0), p)
     moves = np.diff(np.asarray(out.trace_q[0, :5]), axis=0)
@@ -169,13 +192,14 @@ def test_traces_record_each_traced_episode():
     for slot, ep in enumerate((1, 2)):
         n = int(out.steps[ep])
         tq = np.asarray(out.trace_q[slot])
-        assert np.isfinite(tq[: n + 1]).all() and np.isnan(tq[n + 1:]).all()
+        assert np.isfinite(tq[: n + 1]).all() and np.isnan(tq[n + 1 :]).all()
         assert np.isfinite(np.asarray(out.trace_goal[slot])).all()
 
 
 def test_start_continue_starts_where_the_last_episode_ended():
-    spec, p = build(tiny({"experiment.episodes": 3, "env.max_steps": 5, "env.start": "continue"}),
-                    trace_episodes=(0, 1))
+    spec, p = build(
+        tiny({"experiment.episodes": 3, "env.max_steps": 5, "env.start": "continue"}), trace_episodes=(0, 1)
+    )
     out = jax.jit(make_train(spec))(jax.random.key(0), p)
     end0 = np.asarray(out.trace_q[0, int(out.steps[0])])
     np.testing.assert_array_equal(np.asarray(out.trace_q[1, 0]), end0)

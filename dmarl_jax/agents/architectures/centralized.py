@@ -32,7 +32,7 @@ def n_states(n_joints: int, n_bins) -> int:
 
 def n_actions(n_joints: int, n_actions_per_joint: int) -> int:
     """Actions of the centralized table: A**J."""
-    return n_actions_per_joint ** n_joints
+    return n_actions_per_joint**n_joints
 
 
 def table_shape(spec) -> tuple:
@@ -41,7 +41,7 @@ def table_shape(spec) -> tuple:
 
 
 def _powers(base: int, n: int) -> jnp.ndarray:
-    return jnp.asarray([base ** j for j in range(n)], jnp.int32)
+    return jnp.asarray([base**j for j in range(n)], jnp.int32)
 
 
 def encode_state(obs: jnp.ndarray, n_bins) -> jnp.ndarray:
@@ -54,7 +54,7 @@ def encode_state(obs: jnp.ndarray, n_bins) -> jnp.ndarray:
     J = obs.shape[-1]
     g = obs[..., 0] // nb
     bins = obs % nb
-    s = g * nb ** J + jnp.sum(bins * _powers(nb, J), axis=-1)
+    s = g * nb**J + jnp.sum(bins * _powers(nb, J), axis=-1)
     return s[..., None].astype(jnp.int32)
 
 
@@ -65,8 +65,9 @@ def decode_action(a_c: jnp.ndarray, n_joints: int, n_actions_per_joint: int) -> 
     return ((a_c // _powers(A, n_joints)) % A).astype(jnp.int32)
 
 
-def epsilon_greedy(q: jnp.ndarray, epsilon, words: jnp.ndarray, n_joints: int,
-                   n_actions_per_joint: int, tie_break: str = "random") -> jnp.ndarray:
+def epsilon_greedy(
+    q: jnp.ndarray, epsilon, words: jnp.ndarray, n_joints: int, n_actions_per_joint: int, tie_break: str = "random"
+) -> jnp.ndarray:
     """Epsilon-greedy choice of a joint action from J + 1 uint32 words.
 
     :func:`dmarl_jax.agents.selection.epsilon_greedy` picks with 16 random
@@ -99,7 +100,7 @@ def epsilon_greedy(q: jnp.ndarray, epsilon, words: jnp.ndarray, n_joints: int,
         greedy = kth_true(ties, 0)
     else:
         n_ties = jnp.sum(ties.astype(jnp.int32))
-        u = (words[n_joints] >> 8).astype(jnp.float32) * jnp.float32(2.0 ** -24)
+        u = (words[n_joints] >> 8).astype(jnp.float32) * jnp.float32(2.0**-24)
         k = jnp.minimum((u * n_ties.astype(jnp.float32)).astype(jnp.int32), n_ties - 1)
         greedy = kth_true(ties, k)
     return jnp.where(explore, random_action, greedy).astype(jnp.int32)

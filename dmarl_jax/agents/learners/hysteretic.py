@@ -17,8 +17,7 @@ from dmarl_jax.agents.td import sarsa_target
 from dmarl_jax.core.registry import Param
 
 #: The rate of negative TD errors (``agent.alpha_neg``; hysteretic Q-learning's too).
-ALPHA_NEG = Param("alpha_neg", 0.03, "hysteretic: learning rate of negative TD errors", low=0, high=1,
-                  low_open=True)
+ALPHA_NEG = Param("alpha_neg", 0.03, "hysteretic: learning rate of negative TD errors", low=0, high=1, low_open=True)
 
 
 def hysteretic_update(delta, alpha, extra_sa, u, p):
@@ -27,5 +26,10 @@ def hysteretic_update(delta, alpha, extra_sa, u, p):
     return jnp.where(delta >= 0, alpha, p.alpha_neg) * delta, extra_sa
 
 
-LEARNER = Learner(name="hysteretic", target=sarsa_target, update=hysteretic_update,
-                  rate_keys=("alpha", "alpha_neg"), params=(ALPHA_NEG,))
+LEARNER = Learner(
+    name="hysteretic",
+    target=sarsa_target,
+    update=hysteretic_update,
+    rate_keys=("alpha", "alpha_neg"),
+    params=(ALPHA_NEG,),
+)

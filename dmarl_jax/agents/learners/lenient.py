@@ -55,5 +55,6 @@ def init_temperatures(shape, p):
     return jnp.full(shape, p.lenient_t0, jnp.float32)
 
 
-LEARNER = Learner(name="lenient", target=max_target, update=lenient_update,
-                  init_extra=init_temperatures, uniforms=1, params=PARAMS)
+LEARNER = Learner(
+    name="lenient", target=max_target, update=lenient_update, init_extra=init_temperatures, uniforms=1, params=PARAMS
+)

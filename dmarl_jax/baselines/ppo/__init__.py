@@ -71,14 +71,24 @@ class PPOConfig:
     symlog: bool = False
 
     def __post_init__(self):
-        ints = {"num_envs": (1, 1 << 16), "num_steps": (1, 1 << 16), "update_epochs": (1, 1000),
-                "num_minibatches": (1, 1 << 16), "hidden": (1, 1 << 14)}
+        ints = {
+            "num_envs": (1, 1 << 16),
+            "num_steps": (1, 1 << 16),
+            "update_epochs": (1, 1000),
+            "num_minibatches": (1, 1 << 16),
+            "hidden": (1, 1 << 14),
+        }
         for name, (lo, hi) in ints.items():
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi):
                 raise ValueError(f"PPOConfig.{name} must be an integer from {lo} to {hi}, got {v!r}")
-        unit = {"gamma": (0.0, 1.0), "gae_lambda": (0.0, 1.0), "clip_eps": (0.0, 10.0),
-                "ent_coef": (0.0, 10.0), "vf_coef": (0.0, 100.0)}
+        unit = {
+            "gamma": (0.0, 1.0),
+            "gae_lambda": (0.0, 1.0),
+            "clip_eps": (0.0, 10.0),
+            "ent_coef": (0.0, 10.0),
+            "vf_coef": (0.0, 100.0),
+        }
         for name, (lo, hi) in unit.items():
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and lo <= v <= hi):
@@ -90,11 +100,15 @@ class PPOConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"PPOConfig.{name} must be a number > 0, got {v!r}")
         if (self.num_envs * self.num_steps) % self.num_minibatches:
-            raise ValueError(f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs x "
-                             f"num_steps ({self.num_envs * self.num_steps})")
+            raise ValueError(
+                f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs x "
+                f"num_steps ({self.num_envs * self.num_steps})"
+            )
         if not isinstance(self.total_steps, int) or self.total_steps < self.num_envs * self.num_steps:
-            raise ValueError(f"PPOConfig.total_steps must be an integer >= num_envs x num_steps "
-                             f"({self.num_envs * self.num_steps}), got {self.total_steps!r}")
+            raise ValueError(
+                f"PPOConfig.total_steps must be an integer >= num_envs x num_steps "
+                f"({self.num_envs * self.num_steps}), got {self.total_steps!r}"
+            )
 
     @property
     def num_updates(self) -> int:
@@ -113,8 +127,9 @@ class PPOConfig:
     def replace(self, **changes) -> PPOConfig:
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
         if unknown:
-            raise ValueError(f"PPOConfig has no field {unknown[0]!r}; fields: "
-                             f"{', '.join(f.name for f in dataclasses.fields(self))}")
+            raise ValueError(
+                f"PPOConfig has no field {unknown[0]!r}; fields: {', '.join(f.name for f in dataclasses.fields(self))}"
+            )
         return dataclasses.replace(self, **changes)
 
 
@@ -230,8 +245,9 @@ def make_train(env: ReachEnv, env_params: EnvParams, config: PPOConfig):
       ``value_loss``, ``entropy`` [U].
     """
     if env.spec.observation != "continuous":
-        raise ValueError("PPO needs the continuous observation: dmarl_jax.make(name, "
-                         "observation={'kind': 'continuous'})")
+        raise ValueError(
+            "PPO needs the continuous observation: dmarl_jax.make(name, observation={'kind': 'continuous'})"
+        )
     cfg = config
     J, A, N, S = env.spec.n_joints, env.spec.n_actions, cfg.num_envs, cfg.num_steps
     net = ActorCritic(J, A, cfg.hidden)
@@ -261,8 +277,11 @@ def make_train(env: ReachEnv, env_params: EnvParams, config: PPOConfig):
             frac = 1.0 - (count // per_update) / cfg.num_updates
             return h.lr * frac if cfg.anneal_lr else h.lr
 
-        tx = optax.chain(optax.clip_by_global_norm(h.max_grad_norm), optax.scale_by_adam(eps=1e-5),
-                         optax.scale_by_schedule(lambda count: -lr_at(count)))
+        tx = optax.chain(
+            optax.clip_by_global_norm(h.max_grad_norm),
+            optax.scale_by_adam(eps=1e-5),
+            optax.scale_by_schedule(lambda count: -lr_at(count)),
+        )
 
         def rollout_step(carry, _):
             params, env_state, obs, length, key = carry
@@ -270,19 +289,29 @@ def make_train(env: ReachEnv, env_params: EnvParams, config: PPOConfig):
             logits, value = net.apply(params, obs)
             action = jax.random.categorical(k_act, logits).astype(jnp.int32)
             obs2, env_state, reward, terminated, truncated, info = step_env(
-                jax.random.split(k_env, N), env_state, action, env_params)
+                jax.random.split(k_env, N), env_state, action, env_params
+            )
             done = terminated | truncated
             _, final_value = net.apply(params, info["final_observation"])
             learned = learned_reward(reward, truncated, final_value, h)
             length = length + 1
-            t = Transition(obs, action, log_prob(logits, action), value, learned, done.astype(jnp.float32),
-                           terminated, jnp.where(done, length, 0))
+            t = Transition(
+                obs,
+                action,
+                log_prob(logits, action),
+                value,
+                learned,
+                done.astype(jnp.float32),
+                terminated,
+                jnp.where(done, length, 0),
+            )
             return (params, env_state, obs2, jnp.where(done, 0, length), key), t
 
         def update(carry, _):
             params, opt_state, env_state, obs, length, key = carry
             (_, env_state, obs, length, key), traj = jax.lax.scan(
-                rollout_step, (params, env_state, obs, length, key), None, S)
+                rollout_step, (params, env_state, obs, length, key), None, S
+            )
             _, last_value = net.apply(params, obs)
             adv, target = gae(traj, last_value, h.gamma, h.gae_lambda)
 
@@ -303,9 +332,16 @@ def make_train(env: ReachEnv, env_params: EnvParams, config: PPOConfig):
                 return (params, opt_state, key), stats
 
             (params, opt_state, key), (loss, v_loss, ent) = jax.lax.scan(
-                epoch, (params, opt_state, key), None, cfg.update_epochs)
-            out = {"done": traj.done.astype(bool), "success": traj.success, "length": traj.length,
-                   "loss": loss.mean(), "value_loss": v_loss.mean(), "entropy": ent.mean()}
+                epoch, (params, opt_state, key), None, cfg.update_epochs
+            )
+            out = {
+                "done": traj.done.astype(bool),
+                "success": traj.success,
+                "length": traj.length,
+                "loss": loss.mean(),
+                "value_loss": v_loss.mean(),
+                "entropy": ent.mean(),
+            }
             return (params, opt_state, env_state, obs, length, key), out
 
         k_net, k_reset, key = jax.random.split(key, 3)

@@ -32,17 +32,32 @@ from dmarl_jax.interop.make import config_of, env_of, name_of
 
 
 def parse_args(argv):
-    p = OneLineParser(prog="python -m dmarl_jax.baselines.ppo",
-                      description="PPO (factored categorical policy) on a config's arm, many seeds at once, "
-                                  "scored by the tabular runs' convergence metrics.")
-    p.add_argument("--config", default="paper_planar", metavar="FILE|NAME",
-                   help="a TOML config or a shipped config's name (default paper_planar)")
+    p = OneLineParser(
+        prog="python -m dmarl_jax.baselines.ppo",
+        description="PPO (factored categorical policy) on a config's arm, many seeds at once, "
+        "scored by the tabular runs' convergence metrics.",
+    )
+    p.add_argument(
+        "--config",
+        default="paper_planar",
+        metavar="FILE|NAME",
+        help="a TOML config or a shipped config's name (default paper_planar)",
+    )
     p.add_argument("--seeds", type=int_in(1, 4096), default=64, help="seeds, run as one program (default 64)")
     p.add_argument("--seed", type=int_in(0, 2**31 - 1), default=0, help="first seed (default 0)")
-    p.add_argument("--total-steps", type=int_in(1), default=None,
-                   help="environment steps per seed, all envs together (default: the tuned or PPOConfig's)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help=f"a PPOConfig field: {', '.join(f.name for f in dataclasses.fields(ppo.PPOConfig))}")
+    p.add_argument(
+        "--total-steps",
+        type=int_in(1),
+        default=None,
+        help="environment steps per seed, all envs together (default: the tuned or PPOConfig's)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help=f"a PPOConfig field: {', '.join(f.name for f in dataclasses.fields(ppo.PPOConfig))}",
+    )
     p.add_argument("--out", metavar="DIR", help="write ppo.json and episodes.csv into DIR (absent or empty)")
     return p.parse_args(argv)
 
@@ -79,8 +94,9 @@ def hyperparameters(name: str, sets: list[str], total_steps: int | None) -> ppo.
 def _episodes_csv(runs, first_seed: int) -> str:
     rows = ["seed,episode,success,length,env_steps"]
     for s, (success, length, env_steps) in enumerate(runs):
-        rows += [f"{first_seed + s},{k},{bool(a)},{b},{c}"
-                 for k, (a, b, c) in enumerate(zip(success, length, env_steps))]
+        rows += [
+            f"{first_seed + s},{k},{bool(a)},{b},{c}" for k, (a, b, c) in enumerate(zip(success, length, env_steps))
+        ]
     return "\n".join(rows) + "\n"
 
 
@@ -104,8 +120,10 @@ def run(args) -> int:
         return 2
     train = jax.jit(jax.vmap(ppo.make_train(env, params, cfg)))
     keys = jax.numpy.stack([jax.random.key(s) for s in range(args.seed, args.seed + args.seeds)])
-    print(f"PPO on {env.name}: {args.seeds} seeds x {cfg.steps_run:,} env steps "
-          f"({cfg.num_envs} envs x {cfg.num_steps} steps x {cfg.num_updates} updates)")
+    print(
+        f"PPO on {env.name}: {args.seeds} seeds x {cfg.steps_run:,} env steps "
+        f"({cfg.num_envs} envs x {cfg.num_steps} steps x {cfg.num_updates} updates)"
+    )
     print("  " + ", ".join(f"{f.name}={getattr(cfg, f.name)}" for f in dataclasses.fields(cfg)))
     t = time.perf_counter()
     compiled = train.lower(keys).compile()
@@ -117,17 +135,28 @@ def run(args) -> int:
     score = scoring.score(runs, definition)
     print(f"  compile {t_compile:.1f} s, run {t_run:.1f} s ({args.seeds * cfg.steps_run / t_run:,.0f} env steps/s)")
     print(f"  converged ({definition}): {score['converged']:.0%} of {score['runs']} seeds")
-    print(f"  env steps to convergence: median {score['env_steps_median']:,.0f}, mean {score['env_steps_mean']:,.0f} "
-          f"[{score['env_steps_ci_low']:,.0f}, {score['env_steps_ci_high']:,.0f}]")
-    print(f"  episodes to convergence: median {score['episodes_median']:,.0f} (of {score['episodes_mean']:,.0f} "
-          f"per seed, {cfg.num_envs} envs in parallel)")
-    print(f"  final success (last 10 episodes): {score['final_success_rate']:.0%} "
-          f"[{score['final_ci_low']:.0%}, {score['final_ci_high']:.0%}]")
+    print(
+        f"  env steps to convergence: median {score['env_steps_median']:,.0f}, mean {score['env_steps_mean']:,.0f} "
+        f"[{score['env_steps_ci_low']:,.0f}, {score['env_steps_ci_high']:,.0f}]"
+    )
+    print(
+        f"  episodes to convergence: median {score['episodes_median']:,.0f} (of {score['episodes_mean']:,.0f} "
+        f"per seed, {cfg.num_envs} envs in parallel)"
+    )
+    print(
+        f"  final success (last 10 episodes): {score['final_success_rate']:.0%} "
+        f"[{score['final_ci_low']:.0%}, {score['final_ci_high']:.0%}]"
+    )
     if folder is not None:
         folder.mkdir(parents=True, exist_ok=True)
-        record = {"config": args.config, "seeds": [args.seed, args.seed + args.seeds - 1],
-                  "hyperparameters": dataclasses.asdict(cfg), "score": score,
-                  "compile_s": t_compile, "run_s": t_run}
+        record = {
+            "config": args.config,
+            "seeds": [args.seed, args.seed + args.seeds - 1],
+            "hyperparameters": dataclasses.asdict(cfg),
+            "score": score,
+            "compile_s": t_compile,
+            "run_s": t_run,
+        }
         files.atomic_write_text(folder / "episodes.csv", _episodes_csv(runs, args.seed))
         files.atomic_write_text(folder / "ppo.json", files.json_text(record))
         print(f"  wrote {folder / 'ppo.json'} and {folder / 'episodes.csv'}")

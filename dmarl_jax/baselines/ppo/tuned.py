@@ -7,14 +7,30 @@ not named keep :class:`~dmarl_jax.baselines.ppo.PPOConfig`'s defaults; a
 config without an entry runs on the defaults."""
 
 #: The candidate that won the search on both paper arms (the same draw).
-_SEARCHED = {"lr": 0.0005219606157939583, "ent_coef": 0.015972364785234915, "gamma": 0.95, "gae_lambda": 0.98,
-             "clip_eps": 0.2, "vf_coef": 0.5, "max_grad_norm": 1.0, "reward_scale": 0.01938552487550625,
-             "symlog": True}
+_SEARCHED = {
+    "lr": 0.0005219606157939583,
+    "ent_coef": 0.015972364785234915,
+    "gamma": 0.95,
+    "gae_lambda": 0.98,
+    "clip_eps": 0.2,
+    "vf_coef": 0.5,
+    "max_grad_norm": 1.0,
+    "reward_scale": 0.01938552487550625,
+    "symlog": True,
+}
 
 #: The PUMA 560's winner (8 candidates, the first 8 of the same draws).
-_SEARCHED_PUMA = {"lr": 0.0008109581224658475, "ent_coef": 0.0008921046942302738, "gamma": 0.98,
-                  "gae_lambda": 0.98, "clip_eps": 0.3, "vf_coef": 1.0, "max_grad_norm": 0.5,
-                  "reward_scale": 0.39979476683998766, "symlog": True}
+_SEARCHED_PUMA = {
+    "lr": 0.0008109581224658475,
+    "ent_coef": 0.0008921046942302738,
+    "gamma": 0.98,
+    "gae_lambda": 0.98,
+    "clip_eps": 0.3,
+    "vf_coef": 1.0,
+    "max_grad_norm": 0.5,
+    "reward_scale": 0.39979476683998766,
+    "symlog": True,
+}
 
 TUNED: dict[str, dict] = {
     "paper_planar": {**_SEARCHED, "total_steps": 300_000},

@@ -19,9 +19,24 @@ from dmarl_jax.core.registry import Registry, merged, traced_tuple
 from dmarl_jax.core.reward_base import LOG2_MAX_MAGNITUDE, Reward, safe_power, within_tolerance
 from dmarl_jax.core.rewards.continuous import goal_reward, punishment  # the paper's eq. (4) and (5)
 
-__all__ = ["KINDS", "LOG2_MAX_MAGNITUDE", "NAMES", "PARAMS", "REWARD_KINDS", "Reward", "RewardParams", "get",
-           "goal_reward", "potential", "punishment", "reward", "safe_power", "shaping", "success",
-           "within_tolerance"]
+__all__ = [
+    "KINDS",
+    "LOG2_MAX_MAGNITUDE",
+    "NAMES",
+    "PARAMS",
+    "REWARD_KINDS",
+    "Reward",
+    "RewardParams",
+    "get",
+    "goal_reward",
+    "potential",
+    "punishment",
+    "reward",
+    "safe_power",
+    "shaping",
+    "success",
+    "within_tolerance",
+]
 
 _REGISTRY = Registry(__name__, __path__, "REWARD", "reward kind")
 #: Every kind's name, in alphabetical order.
@@ -46,7 +61,9 @@ def _fields() -> dict:
 
 
 RewardParams = traced_tuple(
-    "RewardParams", __name__, _fields(),
+    "RewardParams",
+    __name__,
+    _fields(),
     """Traced reward parameters; every field a float32 scalar.
 
 Every kind's fields (what its ``traced`` makes of the ``[reward]``
@@ -54,7 +71,8 @@ section), in the order of :data:`NAMES`, then the shaping's. A kind reads
 only its own fields; every field has its kind's default, so a caller that
 builds one kind's parameters leaves the others out. The shaping fields are
 read only when a run shapes (:func:`shaping`).
-""")
+""",
+)
 
 
 def reward(kind: str, d, reached, truncated, q_elbow, p):

@@ -58,6 +58,14 @@ def max_abs(rw, d):
     return np.maximum(goal, step)
 
 
-REWARD = Reward(name="authors", reward=authors_reward, params=PARAMS, traced=traced, max_abs=max_abs,
-                magnitude_keys=continuous.MAGNITUDE_KEYS + ", reward.elbow_offset/elbow_gain", success=success,
-                elbow=True, saturation=continuous.saturation)
+REWARD = Reward(
+    name="authors",
+    reward=authors_reward,
+    params=PARAMS,
+    traced=traced,
+    max_abs=max_abs,
+    magnitude_keys=continuous.MAGNITUDE_KEYS + ", reward.elbow_offset/elbow_gain",
+    success=success,
+    elbow=True,
+    saturation=continuous.saturation,
+)

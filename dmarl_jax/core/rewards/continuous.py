@@ -38,9 +38,13 @@ def _pick(rw, key, fallback):
 def traced(rw):
     """goal_beta, goal_n, step_beta, step_n (beta and n unless split) and
     step_eps."""
-    return {"goal_beta": _pick(rw, "goal_beta", "beta"), "goal_n": _pick(rw, "goal_n", "n"),
-            "step_beta": _pick(rw, "step_beta", "beta"), "step_n": _pick(rw, "step_n", "n"),
-            "step_eps": rw["epsilon"]}
+    return {
+        "goal_beta": _pick(rw, "goal_beta", "beta"),
+        "goal_n": _pick(rw, "goal_n", "n"),
+        "step_beta": _pick(rw, "step_beta", "beta"),
+        "step_n": _pick(rw, "step_n", "n"),
+        "step_eps": rw["epsilon"],
+    }
 
 
 def goal_reward(d, p):
@@ -80,5 +84,12 @@ def saturation(rw):
 
 MAGNITUDE_KEYS = "reward.beta (goal_beta, step_beta), reward.n (step_n), reward.epsilon"
 
-REWARD = Reward(name="continuous", reward=continuous_reward, params=PARAMS, traced=traced, max_abs=max_abs,
-                magnitude_keys=MAGNITUDE_KEYS, saturation=saturation)
+REWARD = Reward(
+    name="continuous",
+    reward=continuous_reward,
+    params=PARAMS,
+    traced=traced,
+    max_abs=max_abs,
+    magnitude_keys=MAGNITUDE_KEYS,
+    saturation=saturation,
+)

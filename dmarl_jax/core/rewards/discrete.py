@@ -30,5 +30,11 @@ def max_abs(rw, d):
     return np.maximum(np.maximum(np.abs(rw["goal_value"]), np.abs(rw["step_value"])), np.abs(rw["fail_value"]))
 
 
-REWARD = Reward(name="discrete", reward=discrete_reward, params=PARAMS, traced=traced, max_abs=max_abs,
-                magnitude_keys="reward.goal_value/step_value/fail_value")
+REWARD = Reward(
+    name="discrete",
+    reward=discrete_reward,
+    params=PARAMS,
+    traced=traced,
+    max_abs=max_abs,
+    magnitude_keys="reward.goal_value/step_value/fail_value",
+)

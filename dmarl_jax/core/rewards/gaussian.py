@@ -46,5 +46,11 @@ def max_abs(rw, d):
     return np.asarray(rw["gaussian_beta"], np.float64)
 
 
-REWARD = Reward(name="gaussian", reward=gaussian_reward, params=PARAMS, traced=traced, max_abs=max_abs,
-                magnitude_keys="reward.gaussian_beta")
+REWARD = Reward(
+    name="gaussian",
+    reward=gaussian_reward,
+    params=PARAMS,
+    traced=traced,
+    max_abs=max_abs,
+    magnitude_keys="reward.gaussian_beta",
+)

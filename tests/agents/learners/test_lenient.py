@@ -15,8 +15,7 @@ L = learners.get("lenient")
 
 def test_leniency_and_update_hand_computed():
     # l = 1 - exp(-k T) = 1 - exp(-2 * 0.5) = 0.63212.
-    np.testing.assert_allclose(float(lenient.leniency(jnp.float32(0.5), jnp.float32(2.0))), 1 - np.exp(-1.0),
-                               rtol=1e-6)
+    np.testing.assert_allclose(float(lenient.leniency(jnp.float32(0.5), jnp.float32(2.0))), 1 - np.exp(-1.0), rtol=1e-6)
     p = C.params(tiny({"agent.lenient_k": 2.0, "agent.lenient_decay": 0.9})).agent
 
     def step(delta, u, temp=0.5):
