@@ -1,6 +1,6 @@
 """``python -m dmarl_jax.export RESULTS_DIR [--out FILE] [--format csv|parquet]``:
 a results folder's per-episode results as one long table, a row per
-setting x restart x episode (:func:`dmarl_jax.report.episodes.episode_table`).
+setting x restart x episode (:func:`dmarl_jax.report.long_table.episode_table`).
 
 Without ``--out`` the table goes to stdout as CSV (``... > episodes.csv``).
 With ``--out`` it is written atomically, as CSV or parquet (``--format``,

@@ -21,8 +21,9 @@
 #
 # Everything runs through `dmarl_jax` (the protocol configs of the main job,
 # `engine.execute.run_experiment`, `report.metrics`, `report.curves`,
-# `report.sweeps`, and `report.exponents` for this notebook's analysis). The
-# full notebook takes one to two minutes on a 2-core CPU;
+# `report.sweeps`, and `report.exponents` and `report.exponent_text` for
+# this notebook's analysis and the text of its conclusions). The full
+# notebook takes one to two minutes on a 2-core CPU;
 # `DMARL_NOTEBOOK_QUICK=1` shrinks it to a smoke test (4 restarts x 20
 # episodes), whose numbers mean nothing. Its source is the percent-format
 # script `notebooks/reward_exponents.py`, from which
@@ -38,7 +39,7 @@ from IPython.display import Markdown, display
 
 from dmarl_jax import config as C
 from dmarl_jax.engine import execute
-from dmarl_jax.report import exponents, metrics
+from dmarl_jax.report import exponent_text, exponents, metrics
 from dmarl_jax.report.curves import compare_learning_curves, convergence_by_value
 from dmarl_jax.report.sweeps import sweep_heatmap, sweep_matrix
 from dmarl_jax.sweep import builtin_config_path
@@ -261,7 +262,7 @@ common_stats = [exponents.censored_summary(scale.success[i], scale.steps[i], HEA
 diverged = exponents.divergence(scale.steps, ref)
 for b, s, (same, first) in zip(COMMON_BETAS, common_stats, diverged):
     print(
-        f"beta = {b:>6g}: mean {s['mean']:5.1f}, censored mean {exponents.ci_text(s)}, "
+        f"beta = {b:>6g}: mean {s['mean']:5.1f}, censored mean {exponent_text.ci_text(s)}, "
         f"converged {s['converged']:.2f}; runs step-for-step identical to beta = 1: {same}/{RESTARTS}"
         + (f" (the others first differ at episode(s) {first})" if first else "")
     )
@@ -294,7 +295,7 @@ kinds, kind_stats, kind_labels = {}, {}, {}
 for robot, cfg in kinds_cfg.items():
     res = kinds[robot] = execute.run_experiment(cfg)
     kind_stats[robot] = exponents.summaries(res, HEAD)
-    kind_labels[robot] = [exponents.kind_label(ov) for ov in res.overrides]
+    kind_labels[robot] = [exponent_text.kind_label(ov) for ov in res.overrides]
     print(f"\n{robot} ({res.compile_s:.1f} s compile, {res.run_s:.1f} s run)")
     print(exponents.convergence_table({"reward": kind_labels[robot]}, kind_stats[robot], success=True))
 
@@ -317,20 +318,20 @@ plt.show()
 # settings compared some disjoint pairs can arise by chance.
 
 # %%
-paragraphs = [exponents.quick_note(RESTARTS, EPISODES)] if QUICK else []
-paragraphs.append(exponents.shapes_paragraph(*GOAL_RANGE, N_SHAPES, GROWTH))
+paragraphs = [exponent_text.quick_note(RESTARTS, EPISODES)] if QUICK else []
+paragraphs.append(exponent_text.shapes_paragraph(*GOAL_RANGE, N_SHAPES, GROWTH))
 paragraphs.append(
-    exponents.bonus_paragraph({robot: bonus[robot, PROTOCOL_STEP_BETA[robot]] for robot in base}, BONUS_D)
+    exponent_text.bonus_paragraph({robot: bonus[robot, PROTOCOL_STEP_BETA[robot]] for robot in base}, BONUS_D)
 )
 protocol = {
     robot: exponents.setting_index(res.overrides, {"reward.n": 2.0, "reward.step_beta": PROTOCOL_STEP_BETA[robot]})
     for robot, res in sweep.items()
 }
 for robot, res in sweep.items():
-    paragraphs.append(exponents.sweep_paragraph(robot, stats[robot], res.overrides, protocol[robot], RESTARTS))
-paragraphs.append(exponents.common_beta_paragraph(COMMON_BETAS, common_stats, diverged, RESTARTS))
+    paragraphs.append(exponent_text.sweep_paragraph(robot, stats[robot], res.overrides, protocol[robot], RESTARTS))
+paragraphs.append(exponent_text.common_beta_paragraph(COMMON_BETAS, common_stats, diverged, RESTARTS))
 paragraphs.append(
-    exponents.noise_paragraph(
+    exponent_text.noise_paragraph(
         "the planar protocol (n = 2, beta = 1)",
         {
             "section 2": stats["planar"][protocol["planar"]],
@@ -341,6 +342,6 @@ paragraphs.append(
     )
 )
 for robot in kinds:
-    paragraphs.append(exponents.kinds_paragraph(robot, kind_labels[robot], kind_stats[robot]))
+    paragraphs.append(exponent_text.kinds_paragraph(robot, kind_labels[robot], kind_stats[robot]))
 display(Markdown("\n\n".join(paragraphs)))
 print(f"notebook ran in {time.perf_counter() - T_START:.0f} s (QUICK={QUICK})")

@@ -22,7 +22,7 @@ from dmarl_jax import config as C
 from dmarl_jax.agents import learners
 from dmarl_jax.config import grids as grid
 from dmarl_jax.config.files import toml_value
-from dmarl_jax.config.schema import F32_TINY
+from dmarl_jax.config.values import F32_TINY
 from dmarl_jax.core import robots
 from dmarl_jax.core.kinematics import end_effector_position, forward_kinematics, link_transforms
 from dmarl_jax.report import metrics

@@ -1,7 +1,10 @@
-"""Experiment configs: a TOML schema (:mod:`.schema`), the checks a config
-must pass before any work (:mod:`.checks`), sweeps (:mod:`.grids`), files
-and ``--set`` (:mod:`.files`), and the build of a run's static spec and
-traced params (:mod:`.build`).
+"""Experiment configs: a TOML schema (:mod:`.schema`) and the coercion of
+raw values to it (:mod:`.values`), the checks a config must pass before
+any work (:mod:`.checks`, with its structure in :mod:`.structure`, its
+sizes in :mod:`.sizes`, float32 bounds in :mod:`.numerics` and the reach
+of goals in :mod:`.reach`), sweeps (:mod:`.grids`), files and ``--set``
+(:mod:`.files`), and the build of a run's static spec and traced params
+(:mod:`.build`).
 
 The usual calls: ``config.load(path_or_name)`` (a TOML file, or a shipped
 config by name: ``config.load("paper_scara")``; ``config.shipped()`` lists
@@ -9,7 +12,7 @@ the names), ``config.train_spec(cfg)`` and ``config.params(cfg)``.
 """
 
 from dmarl_jax.config.build import env_spec, make_robot, n_joints, params, static_key, train_spec
-from dmarl_jax.config.checks import check_numerics, check_settings, q_value_bound, table_bytes, table_entries, validate
+from dmarl_jax.config.checks import check_settings, validate
 from dmarl_jax.config.files import (
     apply_sets,
     dumps,
@@ -25,7 +28,9 @@ from dmarl_jax.config.files import (
     shipped_path,
     with_overrides,
 )
+from dmarl_jax.config.numerics import check_numerics, q_value_bound
 from dmarl_jax.config.schema import SCHEMA, ConfigError, defaults, field_of
+from dmarl_jax.config.sizes import table_bytes, table_entries
 
 __all__ = [
     "SCHEMA",

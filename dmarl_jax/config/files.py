@@ -12,7 +12,8 @@ from pathlib import Path
 
 from dmarl_jax.config import grids
 from dmarl_jax.config.checks import Progress, check_settings, validate
-from dmarl_jax.config.schema import MAX_NESTING, ConfigError, coerce, field_of, nesting_error, suggest
+from dmarl_jax.config.schema import ConfigError, field_of, suggest
+from dmarl_jax.config.values import MAX_NESTING, coerce, nesting_error
 
 #: The file suffix of a config; a shipped config's name is its file's stem.
 SUFFIX = ".toml"
@@ -113,7 +114,7 @@ def load(path, progress: Progress | None = None) -> dict:
     Raises:
       ConfigError: the file is missing (and no shipped config has that
         name), unreadable, not TOML, nests arrays too deep
-        (:data:`~dmarl_jax.config.schema.MAX_NESTING`), or invalid.
+        (:data:`~dmarl_jax.config.values.MAX_NESTING`), or invalid.
     """
     path = find(path)
     try:
@@ -142,7 +143,7 @@ _STRING_END = {
 
 def too_deep_key(text: str) -> str | None:
     """The key of the first value of TOML ``text`` whose arrays or inline
-    tables nest more than :data:`~dmarl_jax.config.schema.MAX_NESTING`
+    tables nest more than :data:`~dmarl_jax.config.values.MAX_NESTING`
     deep (``section.key`` as written), or None. A scan of the brackets
     outside strings and comments, without recursion: tomllib recurses once
     per level and would exhaust Python's stack on such a value."""
@@ -244,7 +245,7 @@ def parse_value(text: str, source: str = "--set"):
 
     Raises:
       ConfigError: the value nests arrays or inline tables deeper than
-        :data:`~dmarl_jax.config.schema.MAX_NESTING` (named ``source``).
+        :data:`~dmarl_jax.config.values.MAX_NESTING` (named ``source``).
     """
     toml = f"v = {text}"
     if too_deep_key(toml) is not None:

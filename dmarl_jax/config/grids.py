@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from dmarl_jax.config import schema as S
+from dmarl_jax.config import schema as S, values as V
 from dmarl_jax.config.schema import ConfigError
 
 MODE_KEYS = ("grid", "settings", "random")
@@ -101,8 +101,8 @@ def _known_keys(raw, source: str) -> dict:
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: [sweep] must be a table")
     for k, v in raw.items():
-        if S.too_deep(v):
-            raise S.nesting_error(f"{source}: sweep.{k}")
+        if V.too_deep(v):
+            raise V.nesting_error(f"{source}: sweep.{k}")
     raw = flatten(raw)
     for k in raw:
         if k not in SWEEP_KEYS:
@@ -122,7 +122,7 @@ def _grid(raw: dict, source: str) -> dict:
         field = S.field_of(dotted, f"{source}: sweep.grid")
         if not isinstance(values, list) or not values:
             raise ConfigError(f"{source}: sweep.grid.{dotted} must be a non-empty list of values")
-        vals = [S.coerce(field, v, f"{source}: sweep.grid.{dotted}") for v in values]
+        vals = [V.coerce(field, v, f"{source}: sweep.grid.{dotted}") for v in values]
         seen = [json.dumps(v) for v in vals]
         dup = next((v for i, v in enumerate(vals) if seen[i] in seen[:i]), None)
         if dup is not None:
@@ -145,7 +145,7 @@ def _settings(raw: dict, source: str) -> dict:
     first: dict[str, int] = {}
     for i, s in enumerate(sets):
         ov = {
-            d: S.coerce(S.field_of(d, f"{source}: sweep.settings[{i}]"), v, f"{source}: sweep.settings[{i}].{d}")
+            d: V.coerce(S.field_of(d, f"{source}: sweep.settings[{i}]"), v, f"{source}: sweep.settings[{i}].{d}")
             for d, v in s.items()
         }
         text = json.dumps(sorted(ov.items()))
@@ -173,7 +173,7 @@ def _random(raw: dict, source: str) -> dict:
             raise ConfigError(
                 f"{source}: sweep.random.{dotted} must be [low, high], two numbers; got {S.short(bounds)}"
             )
-        lo, hi = (S.coerce(field, v, f"{source}: sweep.random.{dotted}") for v in bounds)
+        lo, hi = (V.coerce(field, v, f"{source}: sweep.random.{dotted}") for v in bounds)
         if lo >= hi:
             raise ConfigError(
                 f"{source}: sweep.random.{dotted}: low {lo} must be below high {hi} "

@@ -30,7 +30,7 @@ from dmarl_jax.engine.budget import (
     gib,
 )
 from dmarl_jax.engine.execute import ExperimentResult, run_experiment
-from dmarl_jax.engine.plan import setting_configs
+from dmarl_jax.engine.settings import setting_configs
 from dmarl_jax.train import greedy
 from dmarl_jax.train.greedy import Reach
 from dmarl_jax.train.spec import TrainSpec

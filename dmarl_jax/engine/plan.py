@@ -1,8 +1,8 @@
-"""Plans a sweep: the settings of each config, their static groups (one
-compiled program each), the runs' keys, and memory-sized chunks of each
-group's flat (setting x restart) batch; refused before any work when it
-does not fit or would take too long (the estimates and the limits:
-:mod:`dmarl_jax.engine.budget`).
+"""Plans a sweep: the settings of each config and their static groups (one
+compiled program each: :mod:`dmarl_jax.engine.settings`), the runs' keys,
+and memory-sized chunks of each group's flat (setting x restart) batch;
+refused before any work when it does not fit or would take too long (the
+estimates and the limits: :mod:`dmarl_jax.engine.budget`).
 
 Two properties the rest of the engine relies on:
 
@@ -29,10 +29,8 @@ from dmarl_jax import config as C
 from dmarl_jax.config import checks, grids
 from dmarl_jax.engine import budget, sharding
 from dmarl_jax.engine.budget import PlanError  # the planner's refusal, raised by the limits it checks
+from dmarl_jax.engine.settings import setting_configs, static_groups, traces
 from dmarl_jax.train.spec import Params, TrainSpec
-
-#: (four consecutive goals, as the paper's Figs. 8 and 10).
-TRACE_LAST = 4
 
 
 def run_keys(seed: int, setting_ids, restarts: int) -> jax.Array:
@@ -79,43 +77,7 @@ def stack_params(param_list, restarts: int) -> Params:
     return jax.tree.map(lambda x: jnp.repeat(x, restarts, axis=0), stacked)
 
 
-# -- settings and plans --------------------------------------------------------
-
-
-def shard_of(overrides: list, shard: tuple | None) -> list:
-    """The settings of shard ``(k, n)``: every n-th one from the k-th (all
-    of them for None). A run's numbers do not depend on the other settings,
-    so shards computed apart and merged equal one sweep."""
-    if shard is None:
-        return list(overrides)
-    k, n = shard
-    return [ov for i, ov in enumerate(overrides) if i % n == k]
-
-
-def setting_configs(
-    cfg: dict, shard: tuple | None = None, report: Callable[[str], None] = lambda text: None
-) -> tuple[list[dict], list[dict]]:
-    """(overrides, configs) of every setting of a config's sweep (of one
-    shard of it, see :func:`shard_of`); ``report`` hears how many are done."""
-    overrides = shard_of(grids.expand(cfg), shard)
-    configs = []
-    for i, ov in enumerate(overrides):
-        if i % 4096 == 0:
-            report(f"{i:,} of {len(overrides):,} settings read")
-        # All of a setting's values at once: a setting may change the robot and its per-joint lists
-        # together. Checked already: validating a config with a sweep checks every setting.
-        configs.append(C.with_overrides(cfg, ov, source=f"sweep setting {i}", checked=True) if ov else cfg)
-    return overrides, configs
-
-
-def traces(cfg: dict) -> tuple[int, ...]:
-    """The episodes whose joint paths an experiment records: the last
-    :data:`TRACE_LAST` when ``sweep.trace`` says so, by default only for an
-    experiment of one setting (a big sweep's traces would dwarf its logs)."""
-    sweep = cfg.get("sweep") or {}
-    on = sweep.get("trace", grids.count(cfg) == 1)
-    K = cfg["experiment"]["episodes"]
-    return tuple(range(max(0, K - TRACE_LAST), K)) if on else ()
+# -- plans --------------------------------------------------------------------
 
 
 def config_hash(cfg: dict, trace_episodes=(), return_q=False) -> str:
@@ -238,11 +200,11 @@ class PlanOptions:
       return_q: also return the final Q tables.
       trace_episodes: episodes whose joint paths are recorded, for every
         config (those past a config's last episode are dropped); default
-        each config's :func:`traces`.
+        each config's :func:`~dmarl_jax.engine.settings.traces`.
       chunk_runs_of: ``{"<experiment>-<group>": chunk_runs}`` to reproduce
         a stored plan (resume).
       shard: ``(k, n)``: plan only shard k of n of every config's settings
-        (:func:`shard_of`).
+        (:func:`~dmarl_jax.engine.settings.shard_of`).
       progress: called with a line of text while a large sweep is planned
         (after a few seconds, then every few); default silent.
     """
@@ -353,7 +315,7 @@ def _plan_experiment(cfg: dict, o: PlanOptions, dev: _Devices) -> tuple[Experime
 
 
 def _shard_settings(cfg: dict, shard: tuple | None, report: Callable) -> tuple[list[dict], list[dict]]:
-    """:func:`setting_configs` of a shard that holds at least one setting.
+    """:func:`~dmarl_jax.engine.settings.setting_configs` of a shard that holds at least one setting.
 
     Raises:
       PlanError: the shard holds none.
@@ -370,25 +332,9 @@ def _shard_settings(cfg: dict, shard: tuple | None, report: Callable) -> tuple[l
 
 def _trace_episodes(cfg: dict, asked: tuple | None) -> tuple:
     """The episodes an experiment traces: those ``asked`` for that it has,
-    by default :func:`traces`."""
+    by default :func:`~dmarl_jax.engine.settings.traces`."""
     K = cfg["experiment"]["episodes"]
     return traces(cfg) if asked is None else tuple(t for t in asked if t < K)
-
-
-def static_groups(sweep: dict, overrides: list[dict], configs: list[dict]) -> list[list[int]]:
-    """The settings (indices) of each static group, in order of first
-    appearance: settings whose ``config.static_key`` is the same compile to
-    one program. A setting's static key depends only on the static keys it
-    sets, so it is computed once per combination of their values."""
-    static_swept = [k for k in grids.swept_keys(sweep) if C.field_of(k).static]
-    by_key: dict[tuple, list[int]] = {}
-    key_of: dict = {}
-    for i, (ov, c) in enumerate(zip(overrides, configs)):
-        which = repr([ov.get(k) for k in static_swept])
-        if which not in key_of:
-            key_of[which] = C.static_key(c)
-        by_key.setdefault(key_of[which], []).append(i)
-    return list(by_key.values())
 
 
 def _estimate(

@@ -25,7 +25,8 @@ from pathlib import Path
 import jax
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import execute, files, final, folder, plan as plan_mod, sharding, store
+from dmarl_jax.engine import execute, files, final, folder, plan as plan_mod, resume, sharding, store
+from dmarl_jax.engine.chunks import FolderStore
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.engine.folder import FolderError
 
@@ -146,7 +147,7 @@ def prepare(
             manifest = folder.read_manifest(out)
         except folder.DamagedManifestError as err:
             log(f"{err}; rebuilding it from the configs saved in {out}")
-            paths, recorded = folder.rebuild_sources(out)
+            paths, recorded = resume.rebuild_sources(out)
             rebuilt = True
         if manifest is not None and manifest["kind"] == "merge":
             if opts.configs or opts.sets or opts.shard:
@@ -155,22 +156,22 @@ def prepare(
                 )
             return MergeRepair(out=out, shards=manifest["merged_from"])
         if manifest is not None:
-            shard = folder.stored_shard(manifest, shard, out)
+            shard = resume.stored_shard(manifest, shard, out)
             if not opts.configs:
                 paths = (
-                    folder.resume_config_paths(out, manifest, log)
+                    resume.resume_config_paths(out, manifest, log)
                     if writer
                     else [str(out / e["config"]) for e in manifest["experiments"]]
                 )
         else:
-            shard = folder.stored_shard({"shard": recorded.get("shard")}, shard, out)
+            shard = resume.stored_shard({"shard": recorded.get("shard")}, shard, out)
     else:
         out = Path(opts.out) if opts.out else folder.default_out()
     paths = list(opts.configs) or paths or [str(builtin_config_path(n)) for n in DEFAULT_CONFIGS]
     loaded = load_configs(paths, opts.sets, log)
     if not opts.resume and writer:
         folder.check_new(out)
-    chunk_runs_of = folder.stored_chunk_runs(manifest) if manifest else recorded.get("chunk_runs")
+    chunk_runs_of = resume.stored_chunk_runs(manifest) if manifest else recorded.get("chunk_runs")
     p = plan_mod.plan(
         [c for c, _ in loaded],
         plan_mod.PlanOptions(
@@ -193,7 +194,7 @@ def prepare(
             )
         manifest = folder.manifest(p, texts, code=recorded.get("code"))
     if manifest is not None:
-        folder.check_resume(out, p, manifest, texts, force=opts.force)
+        resume.check_resume(out, p, manifest, texts, force=opts.force)
     return Prepared(out=out, loaded=loaded, plan=p, manifest=manifest, rebuilt=rebuilt, writer=writer)
 
 
@@ -277,7 +278,7 @@ def run(
     out, p, manifest = prep.out, prep.plan, prep.manifest
     environment = environment_of(p)
     t0 = time.perf_counter()
-    chunks = store.FolderStore(out)
+    chunks = FolderStore(out)
     lock = folder.lock(out)
     meta: dict = {}
     try:
@@ -341,7 +342,7 @@ def run(
 def take_part(prep: Prepared) -> None:
     """Another process's part of a sweep (not process 0): the same sharded
     calls as process 0's :func:`run`, writing nothing."""
-    execute.execute(prep.plan, store.FolderStore(prep.out), writer=False)
+    execute.execute(prep.plan, FolderStore(prep.out), writer=False)
 
 
 def write_failure(err: OSError, out: Path) -> str:

@@ -20,10 +20,10 @@ from dmarl_jax.engine.folder import (
     MANIFEST_VERSION,
     FolderError,
     experiments_of,
-    first_difference,
     parse_shard,
     shard_text,
 )
+from dmarl_jax.engine.resume import first_difference
 
 
 def merge(folders) -> tuple[list[ExperimentResult], list[str]]:

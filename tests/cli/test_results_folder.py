@@ -18,7 +18,7 @@ import pytest
 from builders import assert_same
 
 from dmarl_jax import sweep
-from dmarl_jax.engine import execute, files, folder, store
+from dmarl_jax.engine import execute, files, folder, resume, store
 from dmarl_jax.sweep import builtin_config_path
 
 SMOKE = builtin_config_path("smoke.toml")
@@ -36,6 +36,7 @@ def one_program():
     code = folder.code_fingerprint()
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(folder, "code_fingerprint", lambda: code)
+        mp.setattr(resume, "code_fingerprint", lambda: code)
         yield
 
 

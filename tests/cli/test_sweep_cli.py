@@ -14,7 +14,7 @@ import pytest
 from builders import assert_same
 
 from dmarl_jax import config as C, sweep
-from dmarl_jax.engine import execute, files, folder, store
+from dmarl_jax.engine import execute, files, resume, store
 from dmarl_jax.sweep import builtin_config_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -182,7 +182,7 @@ def test_results_folder_and_resume_after_an_interruption(tmp_path, monkeypatch, 
     assert main(*args, "--out", cut) == 2
     assert "--resume" in capsys.readouterr().err
     # So is a resume after the numeric code changed (unless forced).
-    monkeypatch.setattr(folder, "code_fingerprint", lambda: "another")
+    monkeypatch.setattr(resume, "code_fingerprint", lambda: "another")
     assert main("--resume", cut) == 2
     assert "code" in capsys.readouterr().err
     assert main("--resume", cut, "--force", "--quiet") == 0

@@ -10,8 +10,8 @@ import pytest
 from builders import tiny
 
 from dmarl_jax import config as C
-from dmarl_jax.config import checks
-from dmarl_jax.config.schema import F32_MAX
+from dmarl_jax.config import numerics, sizes
+from dmarl_jax.config.values import F32_MAX
 from dmarl_jax.core import rewards
 
 
@@ -173,8 +173,8 @@ def test_tiny_large_n_and_saturating_rewards_are_accepted_where_q_cannot_overflo
     # eq. (5)'s d^30 saturates at 2**115 (rewards.safe_power) for d > 14; that
     # is finite, and a short run cannot accumulate it past float32.
     cfg = C.validate({"reward": {"n": 30.0}, "experiment": {"episodes": 3}, "env": {"max_steps": 20}})
-    assert checks.max_abs_reward(cfg) == pytest.approx(2.0**115)
-    assert 2 * checks.q_value_bound(cfg) + checks.max_abs_reward(cfg) < F32_MAX / 2
+    assert numerics.max_abs_reward(cfg) == pytest.approx(2.0**115)
+    assert 2 * numerics.q_value_bound(cfg) + numerics.max_abs_reward(cfg) < F32_MAX / 2
     # With gamma < 1, Q is bounded by R / (1 - gamma) however long the run.
     C.validate({"reward": {"n": 30.0}, "agent": {"gamma": 0.9}, **PAPER_SCALE})
 
@@ -182,7 +182,7 @@ def test_tiny_large_n_and_saturating_rewards_are_accepted_where_q_cannot_overflo
 def test_bounds_cover_the_shipped_configs():
     for path in sorted((Path(__file__).resolve().parents[2] / "configs").glob("*.toml")):
         cfg = C.load(path)
-        assert checks.max_distance(cfg) < 100 and checks.q_value_bound(cfg) < 1e13
+        assert numerics.max_distance(cfg) < 100 and numerics.q_value_bound(cfg) < 1e13
 
 
 def test_q_value_bound_formula():
@@ -193,10 +193,10 @@ def test_q_value_bound_formula():
         "agent": {"alpha": 0.5, "q_init": 3.0},
     }
     cfg = C.validate(base)
-    assert checks.max_abs_reward(cfg) == 2.0
-    assert checks.q_value_bound(cfg) == 3.0 + 0.5 * 2.0 * 500  # gamma = 1: grows with every update
+    assert numerics.max_abs_reward(cfg) == 2.0
+    assert numerics.q_value_bound(cfg) == 3.0 + 0.5 * 2.0 * 500  # gamma = 1: grows with every update
     base["agent"]["gamma"] = 0.5
-    assert checks.q_value_bound(C.validate(base)) == 4.0  # R / (1 - gamma) = 4 < 503
+    assert numerics.q_value_bound(C.validate(base)) == 4.0  # R / (1 - gamma) = 4 < 503
 
 
 def test_too_large_centralized_table_is_refused_before_any_allocation():
@@ -223,8 +223,8 @@ def test_too_large_centralized_table_is_refused_before_any_allocation():
 
 
 def test_table_sizes_ask_the_architecture_and_the_learner():
-    assert checks.table_shape(tiny()) == (3, 27 * 4, 5)
-    assert checks.table_shape(tiny({"agent.architecture": "centralized"})) == (1, 27 * 4**3, 125)
+    assert sizes.table_shape(tiny()) == (3, 27 * 4, 5)
+    assert sizes.table_shape(tiny({"agent.architecture": "centralized"})) == (1, 27 * 4**3, 125)
     assert C.table_bytes(tiny()) == 4 * 3 * 108 * 5
     assert C.table_bytes(tiny({"agent.learner": "lenient"})) == 2 * 4 * 3 * 108 * 5  # + temperatures
 
@@ -240,8 +240,8 @@ def test_the_numerics_bound_uses_the_learners_rates():
         "agent.q_init": 0.0,
     }
     # sarsa's rate is alpha: 0.1 * 2 * 500 = 100; hysteretic's includes alpha_neg: 0.5 * 2 * 500 = 500.
-    assert checks.q_value_bound(tiny(base)) == pytest.approx(100.0)
-    assert checks.q_value_bound(tiny({**base, "agent.learner": "hysteretic"})) == pytest.approx(500.0)
+    assert numerics.q_value_bound(tiny(base)) == pytest.approx(100.0)
+    assert numerics.q_value_bound(tiny({**base, "agent.learner": "hysteretic"})) == pytest.approx(500.0)
 
 
 def test_the_elbow_joint_is_checked_only_where_a_reward_reads_it():

@@ -8,7 +8,7 @@ import pytest
 
 from dmarl_jax import config as C
 from dmarl_jax.config import files
-from dmarl_jax.config.schema import MAX_NESTING
+from dmarl_jax.config.values import MAX_NESTING
 
 DEEP = 10_000
 ALLOWED = f"allowed: at most {MAX_NESTING} levels of nesting"

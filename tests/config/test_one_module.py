@@ -26,7 +26,7 @@ import json, sys
 import numpy as np, jax
 import dmarl_jax
 from dmarl_jax import config as C
-from dmarl_jax.config import checks
+from dmarl_jax.config import numerics
 from dmarl_jax.train import make_train
 base, copies = json.loads(sys.argv[1]), json.loads(sys.argv[2])
 out = {"file": dmarl_jax.__file__}
@@ -39,7 +39,7 @@ for section_key, original, copy in copies:
         cfg = C.validate(raw)
         res = make_train(C.train_spec(cfg, return_q=True))(jax.random.key(3), C.params(cfg))
         runs[name] = ({k: np.asarray(v).tolist() for k, v in res._asdict().items()},
-                      float(checks.q_value_bound(cfg)), {k: v for k, v in cfg[section].items() if k != key})
+                      float(numerics.q_value_bound(cfg)), {k: v for k, v in cfg[section].items() if k != key})
     out[copy] = {"same": runs[original] == runs[copy], "successes": sum(runs[copy][0]["success"]),
                  "q": sum(map(abs, np.ravel(runs[copy][0]["q_tables"]).tolist()))}
     # Named anywhere a name list is asked for.

@@ -10,7 +10,7 @@ import pytest
 from builders import smoke
 
 from dmarl_jax import config as C
-from dmarl_jax.config import checks
+from dmarl_jax.config.reach import goal_gap, max_reach, reach_geometry
 from dmarl_jax.core import kinematics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -54,7 +54,7 @@ def test_a_scara_goal_radius_beyond_40_is_refused():
     assert f"allowed: env.goal_r_high <= {SCARA_RADIAL + 1:g}" in msg
     C.validate(annulus("scara", goal_r_low=20.0, goal_r_high=41.0))  # 1 beyond: within the tolerance
     # Its 3-D reach bound (42, the stroke included) would have let 41.5 pass.
-    assert checks.max_reach(C.validate({"robot": {"name": "scara"}})) == SCARA_RADIAL + SCARA_STROKE
+    assert max_reach(C.validate({"robot": {"name": "scara"}})) == SCARA_RADIAL + SCARA_STROKE
 
 
 def test_a_goal_height_out_of_the_stroke_is_refused():
@@ -69,7 +69,7 @@ def test_a_goal_height_out_of_the_stroke_is_refused():
 def test_joint_goals_are_never_refused_for_reach():
     # The annulus keys (defaults 20 to 38, beyond the planar arm) are unused.
     cfg = C.validate({"env": {"goal": "joints", "goal_r_high": 38.0, "goal_z": 10.0}})
-    assert checks.goal_gap(cfg) is None
+    assert goal_gap(cfg) is None
 
 
 def test_sweeps_and_sets_name_the_setting_out_of_reach():
@@ -90,7 +90,7 @@ def test_sweeps_and_sets_name_the_setting_out_of_reach():
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_shipped_config_validates(path):
     cfg = C.load(path)
-    gaps = checks.goal_gap(cfg)
+    gaps = goal_gap(cfg)
     assert gaps is None or gaps[0] == 0.0  # every shipped annulus lies within reach
 
 
@@ -118,7 +118,7 @@ def test_the_reach_bounds_hold_for_every_pose(robot):
     reach_geometry's bounds (distance from the base, from its z axis,
     |height|)."""
     cfg = C.validate({"robot": robot})
-    reach, radial, height = checks.reach_geometry(cfg)
+    reach, radial, height = reach_geometry(cfg)
     r = C.make_robot(cfg)
     lo, hi = np.asarray(r.lower), np.asarray(r.upper)
     q = lo + np.random.default_rng(0).uniform(size=(4096, len(lo))) * (hi - lo)

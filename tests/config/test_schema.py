@@ -8,7 +8,7 @@ import pytest
 
 from dmarl_jax import config as C
 from dmarl_jax.agents import architectures, learners
-from dmarl_jax.config import schema
+from dmarl_jax.config import schema, values
 
 
 def test_choices_are_the_registries_names():
@@ -27,7 +27,7 @@ def test_defaults_are_complete_and_fresh():
 
 def test_coerce_one_line_per_mistake():
     f = schema.field_of("agent.alpha")
-    assert schema.coerce(f, 1, "x") == 1.0
+    assert values.coerce(f, 1, "x") == 1.0
     for value, needle in [
         (True, "expected a number"),
         (math.nan, "finite"),
@@ -35,10 +35,10 @@ def test_coerce_one_line_per_mistake():
         ([0.1], "one value"),
     ]:
         with pytest.raises(C.ConfigError, match="^x: ") as err:
-            schema.coerce(f, value, "x")
+            values.coerce(f, value, "x")
         assert needle in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(C.ConfigError, match="did you mean 'sarsa'"):
-        schema.coerce(schema.field_of("agent.learner"), "sarssa", "x")
+        values.coerce(schema.field_of("agent.learner"), "sarssa", "x")
     with pytest.raises(C.ConfigError, match="must be written section.key"):
         schema.field_of("alpha")
 

@@ -12,7 +12,7 @@ import pytest
 from builders import smoke
 
 from dmarl_jax import config as C
-from dmarl_jax.config import checks, grids
+from dmarl_jax.config import checks, grids, sizes
 
 PAPER_SCALE = {"experiment": {"episodes": 100, "restarts": 1}, "env": {"max_steps": 400}}
 SHORT = {"experiment": {"episodes": 10, "restarts": 1}, "env": {"max_steps": 100}}
@@ -36,7 +36,7 @@ def one_by_one(cfg: dict, source: str):
             return "setting", str(err)
         ex = merged["experiment"]
         total += ex["restarts"] * ex["episodes"] * merged["env"]["max_steps"]
-        if total > checks.MAX_TOTAL_STEPS:
+        if total > sizes.MAX_TOTAL_STEPS:
             return "total", None
     return None
 

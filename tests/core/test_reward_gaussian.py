@@ -11,7 +11,7 @@ import pytest
 from builders import tiny
 
 from dmarl_jax import config as C
-from dmarl_jax.config import checks
+from dmarl_jax.config import numerics
 from dmarl_jax.core import rewards
 from dmarl_jax.train import make_train
 
@@ -54,7 +54,7 @@ def test_config_keys_reach_its_fields_and_bound_it():
     cfg = tiny({"reward.kind": "gaussian", "reward.gaussian_beta": 3.0, "reward.gaussian_sigma": 0.25})
     rp = C.params(cfg).env.reward
     assert float(rp.gaussian_beta) == 3.0 and float(rp.gaussian_sigma) == 0.25
-    assert checks.max_abs_reward(cfg) == 3.0  # |beta exp(-x)| <= beta
+    assert numerics.max_abs_reward(cfg) == 3.0  # |beta exp(-x)| <= beta
     # The defaults are the declared ones: beta 1, sigma 1.
     d = C.validate({"reward": {"kind": "gaussian"}})["reward"]
     assert (d["gaussian_beta"], d["gaussian_sigma"]) == (1.0, 1.0)

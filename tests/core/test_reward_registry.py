@@ -10,7 +10,7 @@ import pytest
 from builders import tiny
 
 from dmarl_jax import config as C
-from dmarl_jax.config import checks
+from dmarl_jax.config import numerics
 from dmarl_jax.core import rewards
 from dmarl_jax.core.registry import Param
 
@@ -49,8 +49,8 @@ def test_rewardparams_holds_every_kinds_fields_with_their_defaults():
 @pytest.mark.parametrize("kind", rewards.NAMES)
 def test_each_kinds_bound_holds_on_a_grid_of_distances(kind):
     cfg = tiny({"reward.kind": kind, "robot.name": "scara", "observation.joint_bins": 2})
-    bound = checks.max_abs_reward(cfg)
-    d = jnp.linspace(0.0, float(checks.max_distance(cfg)), 257, dtype=jnp.float32)
+    bound = numerics.max_abs_reward(cfg)
+    d = jnp.linspace(0.0, float(numerics.max_distance(cfg)), 257, dtype=jnp.float32)
     p = C.params(cfg).env.reward
     for reached in (False, True):
         for q_elbow in (-np.pi, -0.5, 0.0, 1.0):

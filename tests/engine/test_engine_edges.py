@@ -18,8 +18,10 @@ from builders import tiny
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
-from dmarl_jax.engine import files, final, folder, plan as plan_mod, shards as shards_mod, store
+from dmarl_jax.engine import files, final, folder, plan as plan_mod, resume, shards as shards_mod, store
+from dmarl_jax.engine.chunks import SUMS, FolderStore
 from dmarl_jax.engine.execute import ExperimentResult
+from dmarl_jax.engine.settings import shard_of
 from dmarl_jax.report import tables
 
 
@@ -131,7 +133,7 @@ def chunk(runs=2, **extra):
 
 
 def test_a_saved_chunk_with_a_scalar_time_loads_back_in_the_same_session(tmp_path):
-    st = store.FolderStore(tmp_path)
+    st = FolderStore(tmp_path)
     st.dir.mkdir()
     st.compact()  # a session's first step reads SHA256SUMS (none yet)
     assert st.sums() == {}
@@ -141,12 +143,12 @@ def test_a_saved_chunk_with_a_scalar_time_loads_back_in_the_same_session(tmp_pat
     np.testing.assert_array_equal(got["steps"], chunk()["steps"])
     assert float(got["_run_s"]) == 0.25
     # Another session reads the same.
-    again = store.FolderStore(tmp_path).load("e-0-0", "plan", 2)
+    again = FolderStore(tmp_path).load("e-0-0", "plan", 2)
     assert again is not None and sorted(again) == ["_run_s", "steps"]
 
 
 def test_sha256sums_lines_that_are_not_a_digest_and_a_name_are_ignored(tmp_path):
-    st = store.FolderStore(tmp_path)
+    st = FolderStore(tmp_path)
     st.dir.mkdir()
     good = "0123456789abcdef" * 4
     lines = [
@@ -157,13 +159,13 @@ def test_sha256sums_lines_that_are_not_a_digest_and_a_name_are_ignored(tmp_path)
         good + " one-space.npz",  # one space
         good + "  ",  # no name
     ]
-    (st.dir / store.SUMS).write_bytes(b"\xff\xfe\x00 not text\n" + "\n".join(lines).encode() + b"\n")
+    (st.dir / SUMS).write_bytes(b"\xff\xfe\x00 not text\n" + "\n".join(lines).encode() + b"\n")
     assert st.sums() == {"ok.npz": good}
-    assert store.FolderStore(tmp_path / "nowhere").sums() == {}
+    assert FolderStore(tmp_path / "nowhere").sums() == {}
 
 
 def test_compact_writes_one_sha256sum_line_per_chunk_the_last_one_winning(tmp_path):
-    st = store.FolderStore(tmp_path)
+    st = FolderStore(tmp_path)
     st.dir.mkdir()
     st.save("e-0-1", "plan", chunk())
     st.save("e-0-0", "plan", chunk(runs=1))
@@ -171,21 +173,21 @@ def test_compact_writes_one_sha256sum_line_per_chunk_the_last_one_winning(tmp_pa
     st.save("e-0-0", "plan", chunk(runs=3))  # written again: a second line for it
     second = sha(st.path("e-0-0").read_bytes())
     assert first != second
-    fresh = store.FolderStore(tmp_path)
+    fresh = FolderStore(tmp_path)
     fresh.compact()
-    text = (st.dir / store.SUMS).read_text()
+    text = (st.dir / SUMS).read_text()
     assert text == f"{second}  e-0-0.npz\n{sha(st.path('e-0-1').read_bytes())}  e-0-1.npz\n"
-    assert store.FolderStore(tmp_path).load("e-0-0", "plan", 3) is not None
+    assert FolderStore(tmp_path).load("e-0-0", "plan", 3) is not None
 
 
 def test_a_recorded_chunk_without_a_plan_or_holding_a_pickle_is_computed_again(tmp_path):
-    st = store.FolderStore(tmp_path)
+    st = FolderStore(tmp_path)
     st.dir.mkdir()
     digest = files.atomic_save_npz(st.path("e-0-0"), chunk())  # no _plan entry
     obj = np.empty(2, object)
     obj[:] = [{"x": 1}, {"x": 2}]
     pickled = files.atomic_save_npz(st.path("e-0-1"), {**chunk(), "_plan": np.asarray("plan"), "steps": obj})
-    (st.dir / store.SUMS).write_text(f"{digest}  e-0-0.npz\n{pickled}  e-0-1.npz\n")
+    (st.dir / SUMS).write_text(f"{digest}  e-0-0.npz\n{pickled}  e-0-1.npz\n")
     assert st.load("e-0-0", "plan", 2) is None
     assert st.load("e-0-1", "plan", 2) is None
     assert st.rejected == [("e-0-0", "a chunk of another plan"), ("e-0-1", "not a readable npz")]
@@ -212,10 +214,10 @@ def test_resume_restores_only_the_configs_that_differ(tmp_path):
     }
     folder.write_configs(tmp_path, ["first", "second"], ["a = 1\n", "b = 2\n"])
     logged = []
-    got = folder.resume_config_paths(tmp_path, m, logged.append)
+    got = resume.resume_config_paths(tmp_path, m, logged.append)
     assert got == [str(tmp_path / "first.toml"), str(tmp_path / "second.toml")] and logged == []
     (tmp_path / "second.toml").write_bytes(b"\xff\xfe not text")
-    folder.resume_config_paths(tmp_path, m, logged.append)
+    resume.resume_config_paths(tmp_path, m, logged.append)
     assert len(logged) == 1 and "second.toml" in logged[0]
     assert folder.own_config(tmp_path / "second.toml") == (2, 2, "b = 2\n")
     assert "experiment 2 of 2, second, as run" in (tmp_path / "second.toml").read_text()
@@ -354,7 +356,7 @@ def shard_folder(out: Path, cfg: dict, k: int, n: int, run_s: float, extra: dict
     """A complete folder of shard k of n of ``cfg``, as a sweep writes it (arrays made up)."""
     name = cfg["experiment"]["name"]
     R, K = cfg["experiment"]["restarts"], cfg["experiment"]["episodes"]
-    settings = plan_mod.shard_of(grids.expand(cfg), (k, n))
+    settings = shard_of(grids.expand(cfg), (k, n))
     S = len(settings)
     success = np.zeros((S, R, K), bool)
     success[:, :, 1:] = True
@@ -509,18 +511,18 @@ def test_rebuild_sources_orders_the_saved_configs_and_reads_the_recorded_plan(tm
             "other": 1,
         },
     )
-    paths, recorded = folder.rebuild_sources(tmp_path)
+    paths, recorded = resume.rebuild_sources(tmp_path)
     assert paths == [str(tmp_path / "first.toml"), str(tmp_path / "second.toml")]
     assert recorded == {"plan_id": "p", "code": "c", "shard": "1/2", "chunk_runs": {"first-0": 4}}
     (tmp_path / "meta.json").write_text("{ cut")
-    assert folder.rebuild_sources(tmp_path) == (paths, {})
+    assert resume.rebuild_sources(tmp_path) == (paths, {})
     (tmp_path / "meta.json").unlink()
-    assert folder.rebuild_sources(tmp_path) == (paths, {})
+    assert resume.rebuild_sources(tmp_path) == (paths, {})
 
 
 def test_rebuild_sources_refuses_configs_that_do_not_make_a_whole_sweep(tmp_path):
     with pytest.raises(folder.FolderError, match="do not make a whole sweep"):
-        folder.rebuild_sources(tmp_path)  # none at all
+        resume.rebuild_sources(tmp_path)  # none at all
     (tmp_path / "first.toml").write_text(folder.config_file_text(1, 2, "first", "a = 1\n"))
     with pytest.raises(folder.FolderError, match="do not make a whole sweep"):
-        folder.rebuild_sources(tmp_path)  # experiment 2 of 2 is missing
+        resume.rebuild_sources(tmp_path)  # experiment 2 of 2 is missing

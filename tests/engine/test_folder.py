@@ -6,7 +6,7 @@ import re
 import pytest
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import files, folder, plan as plan_mod
+from dmarl_jax.engine import files, folder, plan as plan_mod, resume
 from dmarl_jax.sweep import builtin_config_path
 
 SMOKE = builtin_config_path("smoke.toml")
@@ -62,18 +62,18 @@ def test_manifest_round_trip_and_resume_checks(tmp_path):
     files.atomic_write_text(tmp_path / "manifest.json", files.json_text(m))
     (tmp_path / "smoke.toml").write_text(C.dumps(cfg))  # not under the library's header: restored
     m = folder.read_manifest(tmp_path)
-    assert folder.resume_config_paths(tmp_path, m) == [str(tmp_path / "smoke.toml")]
+    assert resume.resume_config_paths(tmp_path, m) == [str(tmp_path / "smoke.toml")]
     assert folder.own_config(tmp_path / "smoke.toml") == (1, 1, C.dumps(cfg))
-    assert folder.stored_chunk_runs(m) == {"smoke-0": 4}
-    folder.check_resume(tmp_path, p, m, [C.dumps(cfg)])
+    assert resume.stored_chunk_runs(m) == {"smoke-0": 4}
+    resume.check_resume(tmp_path, p, m, [C.dumps(cfg)])
     other = C.set_value(cfg, "agent.gamma", 0.5)
     with pytest.raises(folder.FolderError, match=r"first difference: -gamma = 0.9"):
-        folder.check_resume(tmp_path, plan_mod.plan([other], chunk_runs=4), m, [C.dumps(other)])
+        resume.check_resume(tmp_path, plan_mod.plan([other], chunk_runs=4), m, [C.dumps(other)])
     with pytest.raises(folder.FolderError, match="chunk plan differs"):
-        folder.check_resume(tmp_path, plan_mod.plan([cfg], chunk_runs=8), m, [C.dumps(cfg)])
+        resume.check_resume(tmp_path, plan_mod.plan([cfg], chunk_runs=8), m, [C.dumps(cfg)])
     with pytest.raises(folder.FolderError, match="code that computes the numbers"):
-        folder.check_resume(tmp_path, p, {**m, "code": "0"}, [C.dumps(cfg)])
-    folder.check_resume(tmp_path, p, {**m, "code": "0"}, [C.dumps(cfg)], force=True)
+        resume.check_resume(tmp_path, p, {**m, "code": "0"}, [C.dumps(cfg)])
+    resume.check_resume(tmp_path, p, {**m, "code": "0"}, [C.dumps(cfg)], force=True)
     files.atomic_write_text(tmp_path / "manifest.json", files.json_text({**m, "version": 99}))
     with pytest.raises(folder.DamagedManifestError, match="version 99"):
         folder.read_manifest(tmp_path)

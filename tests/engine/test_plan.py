@@ -8,7 +8,7 @@ import pytest
 from builders import smoke
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import budget, plan as plan_mod
+from dmarl_jax.engine import budget, plan as plan_mod, settings
 from dmarl_jax.sweep import builtin_config_path
 
 SMOKE = str(builtin_config_path("smoke.toml"))
@@ -61,8 +61,8 @@ def test_options_and_keywords_plan_alike():
 
 def test_settings_that_share_their_static_values_share_a_group():
     cfg = C.load(SMOKE)
-    overrides, configs = plan_mod.setting_configs(cfg)
-    groups = plan_mod.static_groups(cfg.get("sweep"), overrides, configs)
+    overrides, configs = settings.setting_configs(cfg)
+    groups = settings.static_groups(cfg.get("sweep"), overrides, configs)
     assert sorted(i for g in groups for i in g) == list(range(len(overrides)))
     keys = [{C.static_key(configs[i]) for i in g} for g in groups]
     assert all(len(k) == 1 for k in keys) and len(set.union(*keys)) == len(groups)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dmarl_jax.engine import files, store as store_mod
+from dmarl_jax.engine.chunks import SUMS, FolderStore
 
 
 def test_unfinished_folders_are_refused_unless_asked(tmp_path):
@@ -24,7 +25,7 @@ def test_unfinished_folders_are_refused_unless_asked(tmp_path):
 
 
 def test_a_chunk_of_another_plan_is_computed_again(tmp_path):
-    store = store_mod.FolderStore(tmp_path)
+    store = FolderStore(tmp_path)
     store.save("e-0-0", "plan-a", {"steps": np.zeros((4, 3), np.int32)})
     assert store.load("e-0-0", "plan-a", 4) is not None
     assert store.load("e-0-0", "plan-b", 4) is None  # another plan
@@ -107,21 +108,21 @@ def test_a_record_that_disagrees_with_the_plan_is_refused(tmp_path):
 
 
 def test_a_chunk_that_changed_or_was_never_recorded_is_computed_again(tmp_path):
-    chunks = store_mod.FolderStore(tmp_path)
+    chunks = FolderStore(tmp_path)
     chunks.save("e-0-0", "plan", {"steps": np.arange(4, dtype=np.int32)})
     chunks.save("e-0-1", "plan", {"steps": np.arange(4, dtype=np.int32)})
-    fresh = store_mod.FolderStore(tmp_path)
+    fresh = FolderStore(tmp_path)
     assert fresh.load("e-0-0", "plan", 4) is not None and fresh.load("e-0-1", "plan", 4) is not None
     # Edited in place: a valid npz with other numbers.
     files.atomic_save_npz(chunks.path("e-0-1"), {"steps": np.ones(4, np.int32), "_plan": np.asarray("plan")})
-    fresh = store_mod.FolderStore(tmp_path)
+    fresh = FolderStore(tmp_path)
     assert fresh.load("e-0-1", "plan", 4) is None
     assert fresh.rejected == [("e-0-1", "changed since it was written (sha256 differs from chunks/SHA256SUMS)")]
     # A kill in the middle of appending its line: the cut line is ignored, the others kept.
-    with open(tmp_path / "chunks" / store_mod.SUMS, "a") as f:
+    with open(tmp_path / "chunks" / SUMS, "a") as f:
         f.write("ab12")
-    fresh = store_mod.FolderStore(tmp_path)
+    fresh = FolderStore(tmp_path)
     assert fresh.load("e-0-0", "plan", 4) is not None
     fresh.compact()
-    assert (tmp_path / "chunks" / store_mod.SUMS).read_text().count("\n") == 2
-    assert "ab12" not in (tmp_path / "chunks" / store_mod.SUMS).read_text()
+    assert (tmp_path / "chunks" / SUMS).read_text().count("\n") == 2
+    assert "ab12" not in (tmp_path / "chunks" / SUMS).read_text()

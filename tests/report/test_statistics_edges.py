@@ -13,7 +13,7 @@ import pytest
 
 from dmarl_jax import config as C
 from dmarl_jax.engine.execute import ExperimentResult
-from dmarl_jax.engine.plan import setting_configs
+from dmarl_jax.engine.settings import setting_configs
 from dmarl_jax.report import metrics as M, tables
 
 NEVER = M.NEVER

@@ -8,7 +8,7 @@ from figure_inputs import PNG_MAGIC, fake_runs, tiny_cfg
 
 from dmarl_jax import config as C
 from dmarl_jax.engine.execute import ExperimentResult, run_experiment
-from dmarl_jax.engine.plan import setting_configs
+from dmarl_jax.engine.settings import setting_configs
 from dmarl_jax.report import writers
 
 
