@@ -166,6 +166,27 @@ def learned_reward(reward, truncated, final_value, h: Hyper):
     return r + h.gamma * final_value * truncated
 
 
+def orthogonal(scale: float):
+    """Flax's orthogonal initializer, with the QR factorization of a batch
+    of seeds done one matrix at a time.
+
+    Under ``vmap`` (seeds, candidates) flax's initializer issues one batched
+    LAPACK QR; jaxlib's CPU kernel splits a batch over XLA's intra-op thread
+    pool and blocks a pool thread until the pieces finish, so two such QRs
+    running at once can hold every thread of a small pool (two on a 2-core
+    machine) and wait forever. ``sequential_vmap`` turns the batch into a
+    loop of single-matrix QRs, which run inline; each matrix is factorized
+    by the same LAPACK routine, so the weights are bit for bit flax's
+    (tests/baselines/test_ppo.py).
+    """
+    base = nn.initializers.orthogonal(scale)
+
+    def init(key, shape, dtype=jnp.float32):
+        return jax.custom_batching.sequential_vmap(lambda k: base(k, shape, dtype))(key)
+
+    return init
+
+
 class ActorCritic(nn.Module):
     """A tanh MLP torso to one categorical head per joint ([..., J, A]
     logits), and a separate tanh MLP critic."""
@@ -176,7 +197,7 @@ class ActorCritic(nn.Module):
 
     @nn.compact
     def __call__(self, x):
-        ortho = nn.initializers.orthogonal
+        ortho = orthogonal
         zeros = nn.initializers.zeros
         a = x
         for _ in range(2):
