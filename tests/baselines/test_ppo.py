@@ -12,6 +12,7 @@ import pytest
 
 import dmarl_jax
 from dmarl_jax.baselines import ppo, scoring
+from dmarl_jax.baselines.ppo import network
 from dmarl_jax.report import metrics
 
 
@@ -50,26 +51,26 @@ def test_the_factored_policy_sums_its_heads():
     want_logp = np.log(p[np.arange(4)[:, None], np.arange(3)[None], actions]).sum(-1)
     want_ent = -(p * np.log(p)).sum(-1).sum(-1)
     np.testing.assert_allclose(
-        np.asarray(ppo.log_prob(jnp.asarray(logits), jnp.asarray(actions))), want_logp, rtol=1e-5
+        np.asarray(network.log_prob(jnp.asarray(logits), jnp.asarray(actions))), want_logp, rtol=1e-5
     )
-    np.testing.assert_allclose(np.asarray(ppo.entropy(jnp.asarray(logits))), want_ent, rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(network.entropy(jnp.asarray(logits))), want_ent, rtol=1e-5)
 
 
 def test_the_initializer_is_flaxs_one_matrix_at_a_time():
     # Bit for bit flax's orthogonal weights under vmap over candidates and
     # seeds, and no QR of a batch in the program (jaxlib's batched CPU QR
-    # can deadlock a small thread pool: see ppo.orthogonal).
+    # can deadlock a small thread pool: see network.orthogonal).
     import flax.linen as nn
 
     keys = jax.random.split(jax.random.key(3), 6).reshape(2, 3)
     for shape in [(9, 64), (64, 64), (64, 15), (64, 1)]:
-        ours = jax.vmap(jax.vmap(lambda k: ppo.orthogonal(2.0)(k, shape)))
+        ours = jax.vmap(jax.vmap(lambda k: network.orthogonal(2.0)(k, shape)))
         flax = jax.vmap(jax.vmap(lambda k: nn.initializers.orthogonal(2.0)(k, shape)))
         np.testing.assert_array_equal(np.asarray(jax.jit(ours)(keys)), np.asarray(jax.jit(flax)(keys)))
         text = str(jax.make_jaxpr(ours)(keys))
         qr_outputs = [line.split("=")[0] for line in text.splitlines() if "= qr[" in line]
         assert qr_outputs and all(f"f32[{max(shape)},{min(shape)}] " in out for out in qr_outputs), qr_outputs
-    net = ppo.ActorCritic(n_joints=3, n_actions=5)
+    net = network.ActorCritic(n_joints=3, n_actions=5)
     text = str(jax.make_jaxpr(jax.vmap(jax.vmap(lambda k: net.init(k, jnp.zeros(9)))))(keys))
     qr_outputs = [line.split("=")[0] for line in text.splitlines() if "= qr[" in line]
     shapes = [shape for out in qr_outputs for shape in re.findall(r"f32\[([0-9,]+)\]", out)]
