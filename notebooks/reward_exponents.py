@@ -42,7 +42,6 @@ from dmarl_jax.engine import execute
 from dmarl_jax.report import exponent_text, exponents, metrics
 from dmarl_jax.report.curves import compare_learning_curves, convergence_by_value
 from dmarl_jax.report.sweeps import sweep_heatmap, sweep_matrix
-from dmarl_jax.sweep import builtin_config_path
 
 QUICK = os.environ.get("DMARL_NOTEBOOK_QUICK", "") not in ("", "0")
 T_START = time.perf_counter()
@@ -63,7 +62,7 @@ plt.rcParams.update({"figure.dpi": 72, "savefig.dpi": 72})
 # The main job's protocols (docs/paper_setup.md), at this notebook's size.
 base = {}
 for robot, file in [("planar", "paper_planar.toml"), ("scara", "paper_scara.toml")]:
-    cfg = C.load(builtin_config_path(file))
+    cfg = C.load(C.shipped_path(file))
     cfg = C.set_value(cfg, "experiment.restarts", RESTARTS)
     base[robot] = C.set_value(cfg, "experiment.episodes", EPISODES)
 print(f"QUICK={QUICK}: {RESTARTS} restarts x {EPISODES} episodes per setting; n in {N_VALUES}")

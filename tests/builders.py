@@ -55,9 +55,8 @@ def assert_same(a, b):
 def smoke(**sweep_table):
     """The shipped smoke config (a 2 x 2 grid of tiny runs), with its
     [sweep] replaced by ``sweep_table`` when given."""
-    from dmarl_jax.sweep import builtin_config_path
 
-    cfg = C.load(builtin_config_path("smoke.toml"))
+    cfg = C.load(C.shipped_path("smoke.toml"))
     for k, v in sweep_table.items():
         cfg = C.set_sweep_value(cfg, k, v, source="test")
     return cfg

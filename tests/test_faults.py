@@ -16,10 +16,9 @@ import pytest
 from dmarl_jax import config as C, sweep
 from dmarl_jax.engine import execute, files, store as results
 from dmarl_jax.report import tables
-from dmarl_jax.sweep import builtin_config_path
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKE = str(builtin_config_path("smoke.toml"))
+SMOKE = str(C.shipped_path("smoke.toml"))
 # 16 chunks of 4 runs, each a few tens of milliseconds: kills can land
 # between and during chunk writes.
 SETS = ["experiment.restarts=16", "experiment.episodes=12", "env.max_steps=150"]

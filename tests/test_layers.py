@@ -10,7 +10,7 @@ import dmarl_jax
 ROOT = Path(dmarl_jax.__file__).parent
 #: Lowest first; the command lines (top-level modules) sit above everything.
 LAYERS = ("core", "agents", "train", "config", "interop", "engine", "report", "cli_common", "baselines")
-CLI = ("sweep", "control", "plots", "export")
+CLI = ("sweep", "sweep_flags", "control", "plots", "export")
 
 
 def module_name(path: Path) -> str:
@@ -53,8 +53,11 @@ def test_every_module_is_in_a_layer():
 def test_imports_go_down_only():
     bad = [(a, b) for a in MODULES for b in imports(a) if layer(b) > layer(a)]
     assert not bad, bad
-    # The command lines import nothing of each other's.
-    assert not [(a, b) for a in MODULES for b in imports(a) if layer(a) == layer(b) == len(LAYERS)]
+    # The command lines import nothing of each other's (sweep_flags is the sweep command's own).
+    command = lambda name: name.split(".")[1].removesuffix("_flags")
+    assert not [
+        (a, b) for a in MODULES for b in imports(a) if layer(a) == layer(b) == len(LAYERS) and command(a) != command(b)
+    ]
 
 
 def test_no_import_cycles():

@@ -45,11 +45,6 @@ DEFAULT_CONFIGS = (
 MAX_AUTO_CPU_DEVICES = 8
 
 
-def builtin_config_path(name: str) -> Path:
-    """Path of a config shipped with the package (configs/ in the repo)."""
-    return C.shipped_path(name)
-
-
 @dataclasses.dataclass(frozen=True)
 class Options:
     """What a sweep's command line asks for (see ``python -m dmarl_jax.sweep
@@ -167,7 +162,7 @@ def prepare(
             shard = resume.stored_shard({"shard": recorded.get("shard")}, shard, out)
     else:
         out = Path(opts.out) if opts.out else folder.default_out()
-    paths = list(opts.configs) or paths or [str(builtin_config_path(n)) for n in DEFAULT_CONFIGS]
+    paths = list(opts.configs) or paths or [str(C.shipped_path(n)) for n in DEFAULT_CONFIGS]
     loaded = load_configs(paths, opts.sets, log)
     if not opts.resume and writer:
         folder.check_new(out)

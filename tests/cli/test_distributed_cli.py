@@ -18,10 +18,9 @@ from builders import assert_same
 
 from dmarl_jax import config as C
 from dmarl_jax.engine import execute, store
-from dmarl_jax.sweep import builtin_config_path
 
 ROOT = Path(__file__).resolve().parents[2]
-SMOKE = str(builtin_config_path("smoke.toml"))
+SMOKE = str(C.shipped_path("smoke.toml"))
 # 16 chunks of 4 runs (as the fault test): a run can be stopped between them.
 LONG = ["--set", "experiment.restarts=16", "--set", "experiment.episodes=12", "--set", "env.max_steps=150"]
 

@@ -17,11 +17,10 @@ import numpy as np
 import pytest
 from builders import assert_same
 
-from dmarl_jax import sweep
+from dmarl_jax import config as C, sweep
 from dmarl_jax.engine import execute, files, folder, resume, store
-from dmarl_jax.sweep import builtin_config_path
 
-SMOKE = builtin_config_path("smoke.toml")
+SMOKE = C.shipped_path("smoke.toml")
 ARGS = ["--config", str(SMOKE), "--chunk-runs", "4", "--quiet"]  # 4 settings x 2 restarts: 2 chunks
 
 

@@ -15,10 +15,9 @@ from builders import assert_same
 
 from dmarl_jax import config as C, sweep
 from dmarl_jax.engine import execute, files, resume, store
-from dmarl_jax.sweep import builtin_config_path
 
 ROOT = Path(__file__).resolve().parents[2]
-SMOKE = str(builtin_config_path("smoke.toml"))
+SMOKE = str(C.shipped_path("smoke.toml"))
 
 
 def main(*argv):
@@ -42,7 +41,7 @@ def test_cli_runs_smoke_config_and_writes_results(tmp_path):
     out = tmp_path / "out"
     p = run_cli(
         "--config",
-        str(builtin_config_path("smoke.toml")),
+        str(C.shipped_path("smoke.toml")),
         "--set",
         "experiment.restarts=3",
         "--out",
@@ -68,7 +67,7 @@ def test_cli_runs_smoke_config_and_writes_results(tmp_path):
 def test_cli_same_config_same_numbers(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for d in (a, b):
-        p = run_cli("--config", str(builtin_config_path("smoke.toml")), "--out", str(d), "--quiet")
+        p = run_cli("--config", str(C.shipped_path("smoke.toml")), "--out", str(d), "--quiet")
         assert p.returncode == 0, p.stderr
     za, zb = store.load(a)["arrays"], store.load(b)["arrays"]
     assert za.keys() == zb.keys()
@@ -87,7 +86,7 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(tmp_path):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "agent.alpah" in lines[0] and "did you mean 'alpha'" in lines[0]
     assert not out.exists()
-    p = run_cli("--config", str(builtin_config_path("smoke.toml")), "--set", "agent.alpha=-1", "--out", str(out))
+    p = run_cli("--config", str(C.shipped_path("smoke.toml")), "--set", "agent.alpha=-1", "--out", str(out))
     assert p.returncode == 2 and "agent.alpha" in p.stderr and "(0, 1]" in p.stderr
     assert not out.exists()
 

@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 
 from dmarl_jax import config as C
-from dmarl_jax.sweep import builtin_config_path as builtin
 
 CONFIGS = sorted((Path(__file__).resolve().parents[2] / "configs").glob("*.toml"))
 
@@ -54,7 +53,7 @@ def test_set_value_and_parse_value():
 
 
 def test_set_value_checks_keys_values_and_every_setting():
-    cfg = C.validate(tomllib.loads(builtin("smoke.toml").read_text()))
+    cfg = C.validate(tomllib.loads(C.shipped_path("smoke.toml").read_text()))
     with pytest.raises(
         C.ConfigError, match=r"^--set agent\.alpah: unknown key agent\.alpah \(did you mean 'alpha'\?\)"
     ):

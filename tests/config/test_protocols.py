@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from dmarl_jax import config as C
-from dmarl_jax.sweep import DEFAULT_CONFIGS, builtin_config_path
+from dmarl_jax.sweep import DEFAULT_CONFIGS
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -57,7 +57,7 @@ def test_authors_scara_is_paper_scara_with_the_matlab_semantics():
 
 def test_main_job_runs_the_five_protocols_at_1000_restarts():
     for name in DEFAULT_CONFIGS:
-        assert C.load(builtin_config_path(name))["experiment"]["restarts"] == 1000
+        assert C.load(C.shipped_path(name))["experiment"]["restarts"] == 1000
     assert {
         "paper_planar.toml",
         "paper_scara.toml",

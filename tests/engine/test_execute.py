@@ -9,9 +9,8 @@ from builders import assert_same, smoke
 
 from dmarl_jax import config as C
 from dmarl_jax.engine import execute, plan as plan_mod
-from dmarl_jax.sweep import builtin_config_path
 
-SMOKE = str(builtin_config_path("smoke.toml"))
+SMOKE = str(C.shipped_path("smoke.toml"))
 
 
 def test_a_grid_compiles_once_per_static_shape(monkeypatch):

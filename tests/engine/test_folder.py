@@ -7,9 +7,8 @@ import pytest
 
 from dmarl_jax import config as C
 from dmarl_jax.engine import files, folder, plan as plan_mod, resume
-from dmarl_jax.sweep import builtin_config_path
 
-SMOKE = builtin_config_path("smoke.toml")
+SMOKE = C.shipped_path("smoke.toml")
 
 
 def test_check_new_accepts_only_new_empty_or_its_own_half_started_folders(tmp_path):

@@ -9,9 +9,8 @@ from builders import smoke
 
 from dmarl_jax import config as C
 from dmarl_jax.engine import budget, plan as plan_mod, settings
-from dmarl_jax.sweep import builtin_config_path
 
-SMOKE = str(builtin_config_path("smoke.toml"))
+SMOKE = str(C.shipped_path("smoke.toml"))
 
 
 def test_forced_plan_and_estimate():

@@ -10,13 +10,12 @@ import pytest
 from dmarl_jax import config as C
 from dmarl_jax.engine import execute
 from dmarl_jax.report import exponents as X
-from dmarl_jax.sweep import builtin_config_path
 
 
 @pytest.fixture(scope="module")
 def planar():
     """The planar protocol (one beta = 1 and n = 2 for both equations, epsilon 0), tiny."""
-    cfg = C.load(builtin_config_path("paper_planar.toml"))
+    cfg = C.load(C.shipped_path("paper_planar.toml"))
     for key, value in [("experiment.restarts", 2), ("experiment.episodes", 3), ("env.max_steps", 40)]:
         cfg = C.set_value(cfg, key, value)
     return cfg
