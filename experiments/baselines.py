@@ -1,4 +1,4 @@
-"""Per-joint SARSA against PPO on the same arms: environment steps and
+"""Per-joint tabular agents against PPO on the same arms: environment steps and
 wall-clock to convergence, the converged fraction and the final success.
 
 ``python experiments/baselines.py [--restarts 1000] [--ppo-dir experiments/results]``
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     for arm, names, ppo_name in ROWS:
         for name in names:
             s, sps, compile_s = tabular(name, args.restarts)
-            print(_row(arm, f"per-joint SARSA ({name})", s, sps, compile_s), flush=True)
+            print(_row(arm, f"per-joint tabular ({name})", s, sps, compile_s), flush=True)
         path = Path(args.ppo_dir) / f"ppo_{ppo_name}.json"
         if path.is_file():
             rec = json.loads(path.read_text())

@@ -1,7 +1,7 @@
 """Search for a protocol that solves the paper's task in half its episodes.
 
 ``python experiments/search_best.py --robot planar|scara [--samples 96] [--restarts 50] [--top 12]
-[--recheck 400] [--confirm 1000] [--seed 101] [--confirm-seed 202] [--out DIR]``
+[--recheck 400] [--confirm 1000] [--seed 101] [--confirm-seed 202] [--out DIR] [--devices N]``
 
 The task stays the paper protocol's (``configs/paper_<robot>.toml``): the
 same robot, goal region and distribution, tolerance, step limit, start pose,
@@ -14,11 +14,13 @@ step per joint.
 
 Three stages, all through the sweep engine:
 
-1. every static group (learner x tie-break x shaping x joint bins) is one
-   random sweep over the float keys (one compiled program each),
-   ``--samples`` settings x ``--restarts`` restarts, seed ``--seed``;
+1. every static group (learner x tie-break x shaping x joint bins, x
+   angle mode with ``--angles``) is one random sweep over the float keys
+   (one compiled program each), ``--samples`` settings x ``--restarts``
+   restarts, seed ``--seed``;
 2. the ``--top`` settings by censored mean (never-converged runs count as
-   100 episodes) run again with ``--recheck`` restarts, same seed;
+   100 episodes; ``--rank converged``: by converged fraction, ties by
+   censored mean) run again with ``--recheck`` restarts, same seed;
 3. the best of those runs ``--confirm`` restarts on ``--confirm-seed``, a
    seed the search never used.
 
@@ -27,12 +29,24 @@ search) narrows every float range to ``[v / (1 + s), v * (1 + s)]`` around
 the file's value ``v`` (``--spread s``, clipped to the full range), and
 ``--learners``, ``--tie-breaks``, ``--shaping`` and ``--joint-bins`` choose
 the static groups, e.g. the multi-agent learners (hysteretic, lenient) with
-their own rates searched in full.
+their own rates searched in full. ``--center`` adds the file's own float
+values to every static group's draws in stage 1 (marked ``center`` in
+``search.json``).
+
+``--joint-bins`` takes one count for every agent (``0``, ``2``) or one
+count per joint, comma-separated (``3,3,0,0``: the shoulder and the elbow
+agents also see 3 bins of their own joint's angle); ``--angles relative
+absolute`` makes the binned feature's mode (``observation.angle``) a static
+choice too. A group whose bins read no joint after the first (all 0 or 1
+there) is run with the first angle mode only: the modes bin the same
+values there. Each bins choice and each angle mode compiles its own
+program (the table sizes follow the largest count).
 
 It prints each stage's leaders and, last, the confirmed statistics against
 the target (mean episodes to convergence at most half the paper's, at least
-95% of runs converged), and writes ``search.json`` (every setting of every
-stage with its statistics) and ``best.toml`` (the confirmed protocol) to
+95% of runs converged; the converged fraction with its bootstrap 95% CI),
+and writes ``search.json`` (every setting of every stage with its
+statistics) and ``best.toml`` (the confirmed protocol) to
 ``--out``.
 """
 
@@ -41,13 +55,14 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import execute
-from dmarl_jax.report import tables
+from dmarl_jax.engine import execute, sharding
+from dmarl_jax.report import metrics, tables
 from dmarl_jax.report.tables import PAPER
 
 #: The paper's mean episodes to convergence, halved: the target.
@@ -103,13 +118,68 @@ def narrowed(floats: dict, around: dict, spread: float) -> dict:
     return out
 
 
+def joint_bins_arg(text: str) -> int | list[int]:
+    """One ``--joint-bins`` value: ``2`` (every agent) or ``3,3,0,0`` (one
+    count per joint)."""
+    if "," in text:
+        return [int(v) for v in text.split(",")]
+    return int(text)
+
+
+def angle_matters(bins: int | list[int]) -> bool:
+    """Whether the angle mode changes what ``bins`` bins: the relative and
+    the absolute feature are equal on the first joint, and with no bins
+    (0 or 1) nothing is binned."""
+    if isinstance(bins, list):
+        return any(b > 1 for b in bins[1:])
+    return bins > 1
+
+
+def static_groups(static: dict) -> list[dict]:
+    """Every combination of the static choices, with the groups that only
+    differ in an angle mode that bins the same values left out (the first
+    mode kept)."""
+    keys = list(static)
+    groups = []
+    for combo in itertools.product(*static.values()):
+        fixed = dict(zip(keys, combo))
+        if "observation.angle" in fixed and not angle_matters(fixed["observation.joint_bins"]):
+            if fixed["observation.angle"] != static["observation.angle"][0]:
+                continue
+        groups.append(fixed)
+    return groups
+
+
+def rank_key(rank: str):
+    """The sort key of a stage's rows: censored mean, or converged fraction
+    first (highest first) with the censored mean breaking ties."""
+    if rank == "converged":
+        return lambda r: (-r["converged"], r["mean_censored"])
+    return lambda r: r["mean_censored"]
+
+
 def base_config(robot: str, restarts: int, seed: int, name: str) -> dict:
     cfg = C.load(f"paper_{robot}")
     return C.with_overrides(cfg, {"experiment.restarts": restarts, "experiment.seed": seed, "experiment.name": name})
 
 
+def converged_ci(res, i: int) -> tuple[float, float]:
+    """Bootstrap 95% CI of setting i's converged fraction: the library's
+    percentile bootstrap of the mean, over the runs' converged (1) or not (0)."""
+    e = metrics.episodes_to_convergence(
+        res.arrays["success"][i], res.arrays["steps"][i], res.cfg["metrics"]["definition"]
+    )
+    return metrics.bootstrap_ci((e >= 0).astype(float))
+
+
 def stats_of(res) -> list[dict]:
-    return [dict(ov, **s) for ov, s in zip(res.overrides, tables.summaries(res))]
+    """Every setting's overrides with its statistics and the CI of its
+    converged fraction (``conv_ci_low``, ``conv_ci_high``)."""
+    rows = []
+    for i, (ov, s) in enumerate(zip(res.overrides, tables.summaries(res))):
+        lo, hi = converged_ci(res, i)
+        rows.append(dict(ov, **s, conv_ci_low=lo, conv_ci_high=hi))
+    return rows
 
 
 def run_settings(base: dict, settings: list[dict], name: str) -> list[dict]:
@@ -152,12 +222,41 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--shaping", nargs="+", type=lambda v: v == "true", default=STATIC["reward.shaping"], metavar="true|false"
     )
-    ap.add_argument("--joint-bins", nargs="+", type=int, default=STATIC["observation.joint_bins"])
+    ap.add_argument(
+        "--joint-bins",
+        nargs="+",
+        type=joint_bins_arg,
+        default=STATIC["observation.joint_bins"],
+        metavar="N|N,N,...",
+        help="bin counts: one for every agent, or one per joint comma-separated",
+    )
+    ap.add_argument(
+        "--angles",
+        nargs="+",
+        default=None,
+        choices=["relative", "absolute"],
+        help="search the binned feature's angle mode too (default: the paper config's)",
+    )
+    ap.add_argument(
+        "--rank",
+        choices=["censored", "converged"],
+        default="censored",
+        help="order of stages 1 and 2: censored mean, or converged fraction first",
+    )
+    ap.add_argument("--devices", type=int, default=None, help="virtual CPU devices (default: one per core, at most 8)")
     ap.add_argument(
         "--around", default=None, metavar="FILE", help="narrow the float ranges around this config's values"
     )
     ap.add_argument("--spread", type=float, default=0.5)
+    ap.add_argument(
+        "--center",
+        action="store_true",
+        help="stage 1 also runs the --around file's own values in every static group",
+    )
     args = ap.parse_args(argv)
+    if args.center and not args.around:
+        ap.error("--center needs --around")
+    sharding.configure_cpu_devices(args.devices or min(os.cpu_count() or 1, 8))
     out = Path(args.out or f"runs/search-{args.robot}")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -167,6 +266,8 @@ def main(argv=None) -> int:
         "reward.shaping": args.shaping,
         "observation.joint_bins": args.joint_bins,
     }
+    if args.angles:
+        static["observation.angle"] = args.angles
     floats = {**FLOATS, **REWARD_FLOATS[args.robot]}
     if args.around:
         floats = narrowed(floats, C.load(args.around), args.spread)
@@ -178,8 +279,7 @@ def main(argv=None) -> int:
     # 1. Random search, one compiled program per static group.
     base = base_config(args.robot, args.restarts, args.seed, "search")
     stage1 = []
-    for g, combo in enumerate(itertools.product(*static.values())):
-        fixed = dict(zip(static_keys, combo))
+    for g, fixed in enumerate(static_groups(static)):
         cfg = C.with_overrides(base, fixed)
         group_floats = {**floats, **LEARNER_FLOATS.get(fixed["agent.learner"], {})}
         cfg = C.validate(
@@ -193,7 +293,15 @@ def main(argv=None) -> int:
         res = execute.run_experiment(cfg, trace_episodes=())
         stage1 += [dict(fixed, **r) for r in stats_of(res)]
         print(f"[group {g}: {fixed}] {len(stage1)} settings, {time.perf_counter() - t0:.0f} s", flush=True)
-    stage1.sort(key=lambda r: r["mean_censored"])
+    if args.center:
+        # The --around file's own values in every static group (one sweep
+        # of explicit settings), ranked with the random draws.
+        around = C.load(args.around)
+        point = {k: around[k.split(".")[0]][k.split(".")[1]] for k in floats}
+        centers = [dict(fixed, **point) for fixed in static_groups(static)]
+        stage1 += [dict(r, center=True) for r in run_settings(base, centers, "search-center")]
+        print(f"[centers] {len(stage1)} settings, {time.perf_counter() - t0:.0f} s", flush=True)
+    stage1.sort(key=rank_key(args.rank))
     print(f"stage 1: {len(stage1)} settings x {args.restarts} restarts, seed {args.seed}; best:")
     show(stage1, keys)
     record["stage1"] = stage1
@@ -204,7 +312,7 @@ def main(argv=None) -> int:
 
     lead = [filled(r) for r in stage1[: args.top]]
     stage2 = run_settings(base_config(args.robot, args.recheck, args.seed, "recheck"), lead, "recheck")
-    stage2.sort(key=lambda r: r["mean_censored"])
+    stage2.sort(key=rank_key(args.rank))
     print(f"stage 2: {len(lead)} settings x {args.recheck} restarts, seed {args.seed}:")
     show(stage2, keys, n=args.top)
     record["stage2"] = stage2
@@ -216,7 +324,8 @@ def main(argv=None) -> int:
     ok = final["mean"] <= TARGET[args.robot] and final["converged"] >= MIN_CONVERGED
     print(
         f"confirmed on {args.confirm} restarts, seed {args.confirm_seed}: mean {final['mean']:.1f} "
-        f"[{final['ci_low']:.1f}, {final['ci_high']:.1f}], converged {final['converged']:.1%}, final success "
+        f"[{final['ci_low']:.1f}, {final['ci_high']:.1f}], converged {final['converged']:.1%} "
+        f"[{final['conv_ci_low']:.1%}, {final['conv_ci_high']:.1%}], final success "
         f"{final['final_success_rate']:.1%}; target mean <= {TARGET[args.robot]:g} with >= "
         f"{MIN_CONVERGED:.0%} converged: {'met' if ok else 'NOT met'}"
     )
