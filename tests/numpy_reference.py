@@ -12,7 +12,12 @@ NumPy Threefry of ``bench/peers/common.py`` (the benchmark peers' own,
 checked against the library's by tests/test_peers.py), so that both
 programs see the same randomness.
 
-Everything the library keeps in float32 is float32 here too. XLA's float32
+Pose goals (``env.goal = "pose"``, a tool point ``robot.tool``) are
+computed in float64 here: the tool frame from the 4x4 DH product, the
+rotation angle from arccos of the trace, the rotation vector from the
+antisymmetric part of R_tool^T R_goal (the tool frame).
+
+Everything else the library keeps in float32 is float32 here too. XLA's float32
 sin/cos/exp/log differ from NumPy's in the last ulps, so continuous outputs
 agree to a tolerance while discrete ones (actions, episode lengths,
 successes) agree exactly unless a comparison lands within an ulp of its
@@ -63,6 +68,7 @@ class DHRobot:
     upper: np.ndarray
     wrap: np.ndarray
     home: np.ndarray
+    tool: np.ndarray | None = None  # [3] float32 tool point in the last link's frame
 
     @property
     def n_joints(self) -> int:
@@ -75,7 +81,9 @@ def robot_from_config(cfg: dict) -> DHRobot:
     authors' code)."""
     r = cfg["robot"]
     if r["name"] in ("dh", "puma560"):
-        return dh_robot_from_config(r)
+        robot = dh_robot_from_config(r)
+        robot.tool = None if r.get("tool") is None else f32(r["tool"])
+        return robot
     if r["name"] == "scara":
         d4 = r["d4_max"]
         return DHRobot(
@@ -168,6 +176,33 @@ def dh_product64(theta, d, a, alpha, prismatic, q):
     return T
 
 
+def tool_pose64(robot: DHRobot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """float64 (R [3, 3], p [3]) of the tool frame: the DH product of
+    :func:`dh_product64` on the float32 table, then the tool's translation
+    along the last frame's axes (the last frame's origin without a tool)."""
+    T = dh_product64(
+        np.float64(robot.theta),
+        np.float64(robot.d),
+        np.float64(robot.a),
+        np.float64(robot.alpha),
+        robot.prismatic,
+        np.float64(q),
+    )
+    tool = np.zeros(3) if robot.tool is None else np.asarray(robot.tool, np.float64)
+    return T[:3, :3], T[:3, 3] + T[:3, :3] @ tool
+
+
+def rotation_error64(R_tool: np.ndarray, R_goal: np.ndarray) -> tuple[float, np.ndarray]:
+    """float64 (angle, rotation vector [3] in the tool frame) of
+    R_tool^T R_goal: the angle arccos((trace(R_tool^T R_goal) - 1) / 2), the
+    axis from the antisymmetric part, the vector their product (0 at angle 0)."""
+    angle = float(np.arccos(np.clip((np.trace(R_tool.T @ R_goal) - 1.0) / 2.0, -1.0, 1.0)))
+    E = R_tool.T @ R_goal
+    w = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    n = np.linalg.norm(w)
+    return angle, (w / n * angle if n > 0 else np.zeros(3))
+
+
 def dh_matrix(theta, d, a, alpha) -> np.ndarray:
     """One standard DH link transform Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
     ct, st = np.cos(F32(theta)), np.sin(F32(theta))
@@ -189,6 +224,8 @@ def end_effector(robot: DHRobot, q: np.ndarray) -> np.ndarray:
         theta = robot.theta[i] + (F32(0) if robot.prismatic[i] else q[i])
         d = robot.d[i] + (q[i] if robot.prismatic[i] else F32(0))
         T = T @ dh_matrix(theta, d, robot.a[i], robot.alpha[i])
+    if robot.tool is not None:
+        return f32(T[:3, 3] + T[:3, :3] @ robot.tool)
     return T[:3, 3].copy()
 
 
@@ -287,6 +324,22 @@ def observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes=None) -> l
     """Each agent's state: the shared reaching index and its own joint bin,
     the bins at a stride of the largest agent's count."""
     g = reaching_index(pos, goal, dead_zone, notes)
+    bins = per_agent_bins(n_bins, robot.n_joints)
+    stride = max(max(bins), 1)
+    return [g * stride + joint_bin(robot, q, j, bins[j], angle_mode) for j in range(robot.n_joints)]
+
+
+def pose_observe(robot, q, pos, goal, rotation, dead_zone, angle_scale, n_bins, angle_mode, notes=None) -> list[int]:
+    """:func:`observe` towards a pose goal: 27 x 27 reaching indices, the
+    position's signs then those of angle_scale times the rotation vector
+    (float64), with the same dead zone."""
+    c = []
+    for k in range(3):
+        err = angle_scale * rotation[k]
+        c.append(2 if err > dead_zone else (0 if err < -dead_zone else 1))
+        if notes is not None:
+            notes.margin("goal_index", abs(abs(err) - float(dead_zone)))
+    g = reaching_index(pos, goal[:3], dead_zone, notes) * 27 + 9 * c[0] + 3 * c[1] + c[2]
     bins = per_agent_bins(n_bins, robot.n_joints)
     stride = max(max(bins), 1)
     return [g * stride + joint_bin(robot, q, j, bins[j], angle_mode) for j in range(robot.n_joints)]
@@ -506,7 +559,9 @@ class ReferenceResult:
       margins: the smallest distance of any discrete decision of the run to
         its threshold, for the decisions whose inputs carry transcendental
         rounding: ``goal_index`` (| |error| - dead_zone |), ``tolerance``
-        (|distance - tolerance|), ``explore`` (|u - epsilon|, epsilon being
+        (|distance - tolerance|, the position's distance for a pose goal),
+        ``angle_tolerance`` (|angle - angle_tolerance|, pose goals),
+        ``explore`` (|u - epsilon|, epsilon being
         a float32 power), ``tie`` (greedy gap to the next Q value, relative
         to max(|Q|, 1); not noted where the Q values are exact) and
         ``leniency`` (|u - l|). Where every margin is far above float32
@@ -586,12 +641,16 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
     lenient_k, lenient_decay = F32(ag["lenient_k"]), F32(ag["lenient_decay"])
     # Tables: J agents over 27 nb states and A actions, or one agent over
     # 27 nb^J product states and A^J joint actions.
-    N, S, AA = (1, 27 * nb**J, A**J) if central else (J, n_states(n_bins), A)
+    goal_mode = env["goal"]
+    pose = goal_mode == "pose"
+    n_goal = 27 * 27 if pose else 27  # reaching indices
+    N, S, AA = (1, n_goal * nb**J, A**J) if central else (J, n_goal * nb, A)
     W = J + 1 if central else J  # words of a selection
     n_words = W + (N if learner == "lenient" else 0)
 
-    goal_mode = env["goal"]
-    n_goal_u = J if goal_mode == "joints" else 2
+    n_goal_u = 2 if goal_mode == "annulus" else J
+    angle_tol = float(F32(env["angle_tolerance"])) if pose else math.inf
+    rho = float(F32(env["angle_scale"])) if pose else 0.0
     g_lo = robot.lower if env["goal_q_low"] is None else f32(np.broadcast_to(f32(env["goal_q_low"]), (J,)))
     g_hi = robot.upper if env["goal_q_high"] is None else f32(np.broadcast_to(f32(env["goal_q_high"]), (J,)))
     goal_z = end_effector(robot, robot.home)[2] if env["goal_z"] == "home" else F32(env["goal_z"])
@@ -600,6 +659,9 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
         u = f32([uniform(w) for w in words])
         if goal_mode == "joints":
             return end_effector(robot, f32(g_lo + u * f32(g_hi - g_lo)))
+        if pose:
+            R, p = tool_pose64(robot, f32(g_lo + u * f32(g_hi - g_lo)))
+            return f32(np.concatenate([p, R.reshape(9)]))
         r = F32(F32(env["goal_r_low"]) + u[0] * F32(F32(env["goal_r_high"]) - F32(env["goal_r_low"])))
         phi = F32(F32(env["goal_phi_low"]) + u[1] * F32(F32(env["goal_phi_high"]) - F32(env["goal_phi_low"])))
         x, y = F32(r * np.cos(phi)), F32(r * np.sin(phi))
@@ -614,6 +676,24 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
     # give Q values built from the same float32 adds and multiplies in both
     # programs.
     exact_q = rew.kind == "discrete" and ag["alpha_decay"] == 1.0 and not rew.shaping and learner != "expected_sarsa"
+
+    def measure(q, goal):
+        """(tool position [3], the distance the reward reads, the position's
+        distance, the rotation angle, the rotation vector): a pose goal's
+        from float64 kinematics, the combined sqrt(d^2 + (rho angle)^2)."""
+        if not pose:
+            pos = end_effector(robot, q)
+            d = distance(goal, pos)
+            return pos, d, d, 0.0, None
+        R, p = tool_pose64(robot, q)
+        d_pos = float(np.linalg.norm(np.float64(goal[:3]) - p))
+        angle, rotation = rotation_error64(R, np.float64(goal[3:]).reshape(3, 3))
+        return f32(p), F32(math.hypot(d_pos, rho * angle)), F32(d_pos), angle, rotation
+
+    def see(q, pos, goal, rotation):
+        if pose:
+            return pose_observe(robot, q, pos, goal, rotation, dead_zone, rho, n_bins, angle_mode, notes)
+        return observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes)
 
     def states(per_joint: list[int]) -> list[int]:
         """Each table's state: the agent's own, or the product state (the
@@ -648,7 +728,7 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
     out_returns = np.zeros(K, F32)
     out_final = np.zeros(K, F32)
     out_start = np.zeros(K, F32)
-    goals = np.zeros((K, 3), F32)
+    goals = np.zeros((K, 3), F32)  # positions
     trajectories, actions = [], []
 
     n = 0  # the library's iteration counter: one draw per iteration
@@ -660,10 +740,9 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
         # Initialise s; choose a from s with the policy derived from Q.
         w = numpy_words(key_data, n, n_words)
         n += 1
-        pos = end_effector(robot, q)
-        d_prev = distance(goal, pos)
-        out_start[e], goals[e] = d_prev, goal
-        s = states(observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes))
+        pos, d_prev, _, _, rotation = measure(q, goal)
+        out_start[e], goals[e] = d_prev, goal[:3]
+        s = states(see(q, pos, goal, rotation))
         eps = eps_of(e)
         a = select(Q, s, eps, w)
         alpha = schedule(ag["alpha"], ag["alpha_decay"], ag["alpha_min"], e)
@@ -678,19 +757,20 @@ def run_reference(cfg: dict, key_data) -> ReferenceResult:
             q = limit_joints(robot, q_free)
             # Wrapping an angle already in range moves it by rounding only.
             notes.count("limited", np.max(np.abs(q - q_free)) > 1e-3)
-            pos = end_effector(robot, q)
-            dist = distance(goal, pos)
+            pos, dist, d_pos, angle, rotation = measure(q, goal)
             t += 1
-            notes.margin("tolerance", abs(float(dist) - float(tolerance)))
-            reached = bool(dist <= tolerance) and (not authors or q[elbow] >= 0)
-            notes.count("elbow_blocked", dist <= tolerance and not reached)
+            notes.margin("tolerance", abs(float(d_pos) - float(tolerance)))
+            if pose:
+                notes.margin("angle_tolerance", abs(angle - angle_tol))
+            reached = bool(d_pos <= tolerance) and angle <= angle_tol and (not authors or q[elbow] >= 0)
+            notes.count("elbow_blocked", d_pos <= tolerance and angle <= angle_tol and not reached)
             truncated = t >= max_steps and not reached
             r = reward(rew, dist, reached, truncated, q[elbow])
             if rew.shaping:
                 r = F32(r + shaping_term(rew, d_prev, dist, reached))
                 notes.count("shaped")
             d_prev = dist
-            s2 = states(observe(robot, q, pos, goal, dead_zone, n_bins, angle_mode, notes))
+            s2 = states(see(q, pos, goal, rotation))
             # Choose a' from s' with the policy derived from Q (before the update).
             a2 = select(Q, s2, eps, w)
             for i in range(N):

@@ -24,7 +24,14 @@ from dmarl_jax import config, train
 
 # Margins above these are far beyond the float32 rounding of the positions
 # (~1e-6 at a reach of 40) and of epsilon or Q (relative ~1e-6).
-MIN_MARGINS = {"goal_index": 1e-4, "tolerance": 1e-4, "explore": 1e-5, "tie": 1e-5, "leniency": 1e-5}
+MIN_MARGINS = {
+    "goal_index": 1e-4,
+    "tolerance": 1e-4,
+    "angle_tolerance": 1e-4,
+    "explore": 1e-5,
+    "tie": 1e-5,
+    "leniency": 1e-5,
+}
 
 CASES = {
     # Paper arm, link-orientation bins, eq. (4)/(5), decaying epsilon and
@@ -235,12 +242,42 @@ CASES = {
         (0, 1),
         ("explored", "informed_greedy", "limited"),
     ),
+    # Pose goals on the PUMA 560 with a tool point: 27 x 27 reaching indices
+    # (the rotation vector's signs in the tool frame), success within both
+    # tolerances, the continuous reward and the shaping of the combined
+    # distance; the reference's kinematics and rotations in float64.
+    "puma_tool_pose_goals": (
+        {
+            "experiment": {"episodes": 6},
+            "robot": {"name": "puma560", "tool": [0.0, 0.02, 0.1]},
+            "env": {
+                "max_steps": 40,
+                "tolerance": 0.1,
+                "angle_tolerance": 0.5,
+                "angle_scale": 0.2,
+                "goal": "pose",
+                "goal_q_low": [-0.3, -0.3, -0.3, -0.4, -0.4, -0.4],
+                "goal_q_high": [0.3, 0.3, 0.3, 0.4, 0.4, 0.4],
+            },
+            "observation": {"joint_bins": [0, 2, 2, 0, 0, 2], "dead_zone": 0.01},
+            "reward": {"shaping": True},
+            "actions": {"step": 0.04},
+            "agent": {"learner": "q_learning", "epsilon": 0.2, "gamma": 0.5},
+        },
+        (11, 21),
+        ("explored", "informed_greedy", "shaped"),
+    ),
 }
 
 # The rotated kinematics (env.kinematics = "rotated") against the same exact
 # reference: every decision the same, positions within the tolerances below
 # (wrapping, clipped and prismatic joints, continued episodes).
-for _name in ("planar_absolute_bins_continuous", "scara_authors_annulus", "chain_discrete_q_learning_continue"):
+for _name in (
+    "planar_absolute_bins_continuous",
+    "scara_authors_annulus",
+    "chain_discrete_q_learning_continue",
+    "puma_tool_pose_goals",
+):
     _raw, _seeds, _required = CASES[_name]
     CASES[f"{_name}_rotated"] = ({**_raw, "env": {**_raw["env"], "kinematics": "rotated"}}, _seeds, _required)
 

@@ -45,12 +45,13 @@ def make_robot(cfg: dict) -> robots.Robot:
     if r["name"] == "scara":
         return robots.scara(d4_max=r["d4_max"])
     if r["name"] == "puma560":
-        return robots.puma560()
+        return robots.with_tool(robots.puma560(), r["tool"])
     if r["name"] == "dh":
         J = n_joints(cfg)
-        return robots.dh(
+        robot = robots.dh(
             **{k: _listed(r[k], J) for k in DH_ROWS + DH_OPTIONAL}, joint_types=r["joint_types"], continuous=continuous
         )
+        return robots.with_tool(robot, r["tool"])
     if r["name"] == "planar_3link":
         lengths = r["lengths"] or robots.PLANAR_3LINK_LENGTHS
         return robots.planar_chain(3, lengths, continuous=continuous)
@@ -121,6 +122,9 @@ def static_key(cfg: dict) -> tuple:
         items = [(k, v) for k, v in items if k != "robot.n_links"]
     if cfg["robot"]["name"] != "dh":
         items = [(k, v) for k, v in items if k != "robot.joint_types"]
+    if cfg["robot"]["tool"] is not None:
+        # A tool adds a leaf to the robot and a step to its kinematics.
+        items.append(("robot.tool", "set"))
     return tuple(items)
 
 
@@ -182,6 +186,8 @@ def params(cfg: dict, host: bool = False) -> Params:
         goal_phi_high=f32(e["goal_phi_high"]),
         goal_z=f32(goal_z),
         reward=reward,
+        angle_tolerance=f32(e["angle_tolerance"]),
+        angle_scale=f32(e["angle_scale"]),
     )
     # One field per traced [agent] key (the learners' own included), of its name.
     agent = AgentParams(**{field: f32(ag[field]) for field in AgentParams._fields})

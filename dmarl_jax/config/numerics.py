@@ -32,14 +32,18 @@ def max_distance(cfg: dict):
     """An upper bound on the distance d of the end effector to any goal:
     the reach plus the largest goal norm."""
     e, reach = cfg["env"], max_reach(cfg)
-    if e["goal"] == "joints":
+    if e["goal"] in ("joints", "pose"):
         # Goals are FK of a joint box, which may put a prismatic joint
         # beyond its limits.
         robot = robot_of(cfg)
         J = robot.n_joints
         lo = None if e["goal_q_low"] is None else np.broadcast_to(e["goal_q_low"], (J,))
         hi = None if e["goal_q_high"] is None else np.broadcast_to(e["goal_q_high"], (J,))
-        return reach + robots.reach_bound(robot, lo, hi)
+        position = reach + robots.reach_bound(robot, lo, hi)
+        if e["goal"] == "joints":
+            return position
+        # sqrt(d^2 + (rho angle)^2) <= d + rho pi.
+        return scalar_or_array(position + np.abs(e["angle_scale"]) * np.pi)
     r = np.maximum(np.abs(e["goal_r_low"]), np.abs(e["goal_r_high"]))
     z = reach if isinstance(e["goal_z"], str) else np.abs(e["goal_z"])
     return scalar_or_array(reach + np.sqrt(r * r + z * z))

@@ -32,7 +32,7 @@ def _robot_key(cfg: dict) -> tuple:
 def _robot_of_key(key: tuple) -> robots.Robot:
     """The robot of a robot section (``_robot_key``), with numpy fields."""
     section = {k: list(v) if isinstance(v, tuple) else v for k, v in key}
-    fields = (np.asarray(x) for x in build.make_robot({"robot": section}))
+    fields = (None if x is None else np.asarray(x) for x in build.make_robot({"robot": section}))
     return robots.Robot(*fields)  # type: ignore[arg-type]  # numpy fields: checks read, never trace, them
 
 
@@ -80,8 +80,9 @@ def max_reach(cfg: dict) -> float:
 
 
 def goal_gap(cfg: dict):
-    """(gap, allowed) of ``annulus`` goals, None for ``joints`` goals (the
-    forward kinematics of a joint configuration: reachable by construction).
+    """(gap, allowed) of ``annulus`` goals, None for ``joints`` and ``pose``
+    goals (the forward kinematics of a joint configuration: reachable by
+    construction).
 
     gap: a lower bound on the distance from the farthest goal (radius
     env.goal_r_high, height env.goal_z) to anything the end effector can
@@ -90,7 +91,7 @@ def goal_gap(cfg: dict):
     goal never reached.
     """
     e = cfg["env"]
-    if e["goal"] == "joints":
+    if e["goal"] != "annulus":
         return None
     reach, radial, height = reach_geometry(cfg)
     r = e["goal_r_high"]

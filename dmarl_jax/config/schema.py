@@ -113,6 +113,11 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "lower": _f("floats_or_none", None, "dh: lower joint limits (default -pi, or 0 for prismatic joints)"),
         "upper": _f("floats_or_none", None, "dh: upper joint limits (default pi, or 1 for prismatic joints)"),
         "home": _f("floats_or_none", None, "dh: the pose every episode starts from (default 0 within the limits)"),
+        "tool": _f(
+            "floats_or_none",
+            None,
+            "puma560, dh: a tool point (x, y, z) in the last link's frame (default: none, the last frame's origin)",
+        ),
     },
     "env": {
         "max_steps": _f("int", 400, "step limit of an episode (truncation)", static=True, rng=_rng(1, 10**7)),
@@ -127,8 +132,22 @@ SCHEMA: dict[str, dict[str, Field]] = {
             static=True,
             choices=env_mod.KINEMATICS,
         ),
-        "goal_q_low": _f("floats_or_none", None, "joints goals: lower corner of the sampled box (default: limits)"),
-        "goal_q_high": _f("floats_or_none", None, "joints goals: upper corner (default: limits)"),
+        "goal_q_low": _f(
+            "floats_or_none", None, "joints and pose goals: lower corner of the sampled box (default: limits)"
+        ),
+        "goal_q_high": _f("floats_or_none", None, "joints and pose goals: upper corner (default: limits)"),
+        "angle_tolerance": _f(
+            "float",
+            0.2,
+            "pose goals: reached also needs the rotation angle between tool and goal frames <= this (rad)",
+            rng=_rng(0, math.pi),
+        ),
+        "angle_scale": _f(
+            "float",
+            0.1,
+            "pose goals: rho, length per rad, in the distance sqrt(d^2 + (rho angle)^2) the reward reads",
+            rng=POS,
+        ),
         "goal_r_low": _f("float", 20.0, "annulus goals: inner radius", rng=NONNEG),
         "goal_r_high": _f("float", 38.0, "annulus goals: outer radius", rng=NONNEG),
         "goal_phi_low": _f("float", -math.pi, "annulus goals: lowest angle (rad)"),

@@ -28,6 +28,7 @@ def check_structure(cfg: dict, source: str):
         )
     J = build.n_joints(cfg)
     check_dh(r, J, source)
+    check_pose(cfg, source)
     for key in ("goal_q_low", "goal_q_high"):
         v = e[key]
         if isinstance(v, list) and len(v) != J:
@@ -60,6 +61,41 @@ def check_structure(cfg: dict, source: str):
         raise ConfigError(
             f"{source}: reward.elbow_joint is {cfg['reward']['elbow_joint']}; allowed: 0 to {J - 1} for this robot"
         )
+
+
+#: The robots a tool point and pose goals apply to: those whose last frame
+#: a user places (the planar arms and the SCARA orient their tool about one
+#: axis only).
+TOOL_ROBOTS = ("puma560", "dh")
+
+
+def check_pose(cfg: dict, source: str):
+    """``robot.tool`` (three numbers, on a puma560 or dh robot) and
+    ``env.goal = "pose"`` (on those robots, with the ``indices``
+    observation)."""
+    r, e = cfg["robot"], cfg["env"]
+    tool = r["tool"]
+    if tool is not None:
+        if r["name"] not in TOOL_ROBOTS:
+            raise ConfigError(
+                f"{source}: robot.tool applies to robot.name 'puma560' or 'dh' (a tool point in the last "
+                f"link's frame), robot.name is {r['name']!r}"
+            )
+        if not isinstance(tool, list) or len(tool) != 3:
+            raise ConfigError(
+                f"{source}: robot.tool must be three numbers (x, y, z in the last link's frame), got {short(tool)}"
+            )
+    if e["goal"] == "pose":
+        if r["name"] not in TOOL_ROBOTS:
+            raise ConfigError(
+                f"{source}: env.goal 'pose' needs a robot with a 3D orientation: robot.name 'puma560' or 'dh', "
+                f"robot.name is {r['name']!r}"
+            )
+        if cfg["observation"]["kind"] != "indices":
+            raise ConfigError(
+                f"{source}: observation.kind {cfg['observation']['kind']!r} holds no orientation; "
+                f"env.goal 'pose' needs 'indices'"
+            )
 
 
 def check_dh(r: dict, J: int, source: str):

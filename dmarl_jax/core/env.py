@@ -1,12 +1,14 @@
 """The reaching task as a pure environment in gymnax's protocol.
 
 :class:`ReachEnv` implements gymnax 1.1's ``Environment`` protocol natively
-(no gymnax import): ``reset(key, params=None)``, ``step(key, state, action,
-params=None)`` with its automatic reset and ``info["final_observation"]``,
-``step_env``, ``reset_env``, ``get_obs``, ``is_terminal``, ``discount``,
+(no gymnax import; the methods are :class:`~dmarl_jax.core.protocol.GymnaxProtocol`'s):
+``reset(key, params=None)``, ``step(key, state, action, params=None)`` with
+its automatic reset and ``info["final_observation"]``, ``step_env``,
+``reset_env``, ``get_obs``, ``is_terminal``, ``discount``,
 ``default_params``, ``name``, ``num_actions``, ``action_space`` and
 ``observation_space``, so gymnax's wrappers and PureJaxRL-style loops drive
-it. :func:`dmarl_jax.make` builds one from a config.
+it. :func:`dmarl_jax.make` builds one from a config. The goal modes (how a
+goal is drawn and what it holds) are in :mod:`dmarl_jax.core.goals`.
 
 The training loop steps the same class through three pieces:
 :meth:`ReachEnv.start` (an episode's first state), :meth:`ReachEnv.advance`
@@ -24,12 +26,35 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from dmarl_jax.core import observations, rewards, spaces
-from dmarl_jax.core.kinematics import apply_joint_limits, joint_trig, position_from_trig, position_single, rotate
+from dmarl_jax.core import goals, observations, rewards, rotated
+from dmarl_jax.core.goals import GOAL_MODES, PoseError
+from dmarl_jax.core.kinematics import (
+    apply_joint_limits,
+    joint_trig,
+    pose_from_trig,
+    pose_single,
+    position_from_trig,
+    position_single,
+)
+from dmarl_jax.core.protocol import GymnaxProtocol, info_of
 from dmarl_jax.core.robots import Robot
+from dmarl_jax.core.rotated import JointTrigTables
 
-GOAL_MODES = ("joints", "annulus")
+__all__ = [
+    "GOAL_MODES",
+    "KINEMATICS",
+    "START_MODES",
+    "EnvParams",
+    "EnvSpec",
+    "EnvState",
+    "Evaluation",
+    "JointTrigTables",
+    "ReachEnv",
+    "distance",
+    "uniforms_from_bits",
+]
 START_MODES = ("home", "continue")
 KINEMATICS = ("exact", "rotated")
 
@@ -46,8 +71,10 @@ class EnvSpec:
         one per agent; 0 or 1 means goal index only.
       angle_mode: ``relative`` or ``absolute`` joint feature for the bins.
       goal_mode: ``joints`` (uniform joint configuration mapped through
-        forward kinematics: reachable by construction) or ``annulus``
-        (uniform radius and angle, as the authors' SCARA code).
+        forward kinematics: reachable by construction), ``annulus``
+        (uniform radius and angle, as the authors' SCARA code) or ``pose``
+        (the tool pose, position and rotation, of a uniform joint
+        configuration); :mod:`dmarl_jax.core.goals`.
       first_quadrant: annulus goals get |x|, |y| (the authors' code).
       start: ``home`` (every episode from the home pose, authors' code) or
         ``continue`` (from where the last episode ended).
@@ -97,15 +124,27 @@ class EnvSpec:
                 raise ValueError(f"EnvSpec.{field} must be >= 1, got {getattr(self, field)!r}")
         if not 0 <= self.elbow_joint < self.n_joints:
             raise ValueError(f"EnvSpec.elbow_joint must be in [0, {self.n_joints}), got {self.elbow_joint}")
+        if self.goal_mode == "pose" and self.observation == "continuous":
+            raise ValueError("EnvSpec.observation 'continuous' holds no orientation: goal_mode 'pose' needs 'indices'")
+
+    @property
+    def n_goal_indices(self) -> int:
+        """Goal reaching indices: 27, or 27 x 27 for ``pose`` goals."""
+        return observations.n_goal_indices(self.goal_mode)
 
     @property
     def n_states(self) -> int:
-        return observations.n_states(self.n_bins)
+        return observations.n_states(self.n_bins, self.n_goal_indices)
+
+    @property
+    def goal_size(self) -> int:
+        """Entries of one goal: 3 (a position), or 12 for ``pose``."""
+        return goals.goal_size(self.goal_mode)
 
     @property
     def n_goal_uniforms(self) -> int:
         """Uniform draws one goal needs."""
-        return self.n_joints if self.goal_mode == "joints" else 2
+        return goals.n_goal_uniforms(self.goal_mode, self.n_joints)
 
 
 class EnvParams(NamedTuple):
@@ -117,12 +156,20 @@ class EnvParams(NamedTuple):
       step_size: [J] increment unit per joint: joint j's action k moves it by
         increments[k] * step_size[j].
       tolerance: success when the distance to the goal is <= tolerance
-        (and whatever else the reward kind's success rule asks).
+        (and whatever else the reward kind's success rule asks; for
+        ``pose`` goals, the position's distance).
       dead_zone: half-width of the zero band of the goal reaching index.
-      goal_q_low, goal_q_high: [J] joint box sampled by ``joints`` goals.
+      goal_q_low, goal_q_high: [J] joint box sampled by ``joints`` and
+        ``pose`` goals.
       goal_r_low, goal_r_high, goal_phi_low, goal_phi_high, goal_z: the
         ``annulus`` goal distribution.
       reward: reward parameters.
+      angle_tolerance: ``pose`` goals: success also needs the rotation
+        angle between tool and goal frames <= angle_tolerance (rad).
+      angle_scale: ``pose`` goals: rho, length per radian, in the distance
+        sqrt(d_pos^2 + (rho angle)^2) that the reward reads and in the
+        orientation's dead zone (:func:`dmarl_jax.core.goals.pose_error`).
+        Read only by ``pose`` goals, so their defaults change no other task.
     """
 
     robot: Robot
@@ -138,10 +185,14 @@ class EnvParams(NamedTuple):
     goal_phi_high: jnp.ndarray
     goal_z: jnp.ndarray
     reward: rewards.RewardParams
+    angle_tolerance: jnp.ndarray = np.float32(0.2)  # type: ignore[assignment]
+    angle_scale: jnp.ndarray = np.float32(0.1)  # type: ignore[assignment]
 
 
 class EnvState(NamedTuple):
-    """q: [J] joints; goal: [3]; t: int32 steps taken in this episode;
+    """q: [J] joints; goal: [3] a position, or for ``pose`` goals [12] the
+    position then the rotation row by row (:mod:`dmarl_jax.core.goals`);
+    t: int32 steps taken in this episode;
     trig: ``rotated`` kinematics' [J, 2] (cos theta_i, sin theta_i) carried
     from step to step, or None (computed from q)."""
 
@@ -154,23 +205,6 @@ class EnvState(NamedTuple):
     def time(self) -> jnp.ndarray:
         """gymnax's name of the step count ``t``."""
         return self.t
-
-
-class JointTrigTables(NamedTuple):
-    """What the ``rotated`` kinematics precompute per run
-    (:meth:`ReachEnv.trig_tables`), as (cos, sin) pairs [..., 2].
-
-    Attributes:
-      step: [J, A, 2] each action's increment of each joint (the identity
-        on a prismatic joint, whose theta does not move).
-      lower, upper: [J, 2] a clipped joint at its limits.
-      home: [J, 2] the home pose.
-    """
-
-    step: jnp.ndarray
-    lower: jnp.ndarray
-    upper: jnp.ndarray
-    home: jnp.ndarray
 
 
 def distance(goal: jnp.ndarray, pos: jnp.ndarray) -> jnp.ndarray:
@@ -188,9 +222,12 @@ class Evaluation(NamedTuple):
 
     obs: [J] int32 per-agent state indices (or the ``continuous``
     observation, float32 [2 J + 9]); pos: [3] end-effector position;
-    distance: its distance to the goal; reward: the reward of arriving in
-    this state; terminated: the goal is reached (SARSA must not bootstrap);
-    truncated: the step limit is hit first (SARSA bootstraps).
+    distance: its distance to the goal (for a ``pose`` goal the combined
+    distance of :class:`~dmarl_jax.core.goals.PoseError`); reward: the
+    reward of arriving in this state; terminated: the goal is reached (SARSA must not
+    bootstrap); truncated: the step limit is hit first (SARSA bootstraps);
+    pose: a ``pose`` goal's :class:`~dmarl_jax.core.goals.PoseError`, else
+    None.
     """
 
     obs: jnp.ndarray
@@ -199,9 +236,10 @@ class Evaluation(NamedTuple):
     reward: jnp.ndarray
     terminated: jnp.ndarray
     truncated: jnp.ndarray
+    pose: PoseError | None = None
 
 
-class ReachEnv:
+class ReachEnv(GymnaxProtocol):
     """Reach a random, reachable goal with the end effector.
 
     The dynamics are deterministic; the only randomness is the goal, drawn
@@ -217,6 +255,9 @@ class ReachEnv:
       name: :attr:`name` (the config's name with :func:`dmarl_jax.make`).
     """
 
+    spec: EnvSpec
+    _params: EnvParams | None
+
     def __init__(self, spec: EnvSpec, params: EnvParams | None = None, name: str = "ReachEnv"):
         self.spec, self._params, self._name = spec, params, name
 
@@ -231,35 +272,17 @@ class ReachEnv:
         """The ``rotated`` kinematics' pairs of one run. The training loop
         computes them once per run, before its loop, for a whole batch at
         once (sin and cos in vector code, as the loop's own)."""
-        robot = params.robot
-        inc = params.increments[None, :] * params.step_size[:, None]  # [J, A]
-        turn = jnp.stack([jnp.cos(inc), jnp.sin(inc)], axis=-1)
-        identity = jnp.asarray([1.0, 0.0], jnp.float32)
-        step = jnp.where(robot.prismatic[:, None, None], identity, turn)
-        return JointTrigTables(
-            step=step,
-            lower=joint_trig(robot, robot.lower),
-            upper=joint_trig(robot, robot.upper),
-            home=joint_trig(robot, robot.home),
-        )
+        return rotated.trig_tables(params.robot, params.increments, params.step_size)
 
     def _tables(self, params: EnvParams, tables):
         if not self.rotated:
             return None
         return self.trig_tables(params) if tables is None else tables
 
-    # -- goals -------------------------------------------------------------
     def sample_goal(self, u: jnp.ndarray, params: EnvParams) -> jnp.ndarray:
-        """[3] goal from ``spec.n_goal_uniforms`` uniforms in [0, 1)."""
-        if self.spec.goal_mode == "joints":
-            q = params.goal_q_low + u * (params.goal_q_high - params.goal_q_low)
-            return position_single(params.robot, q)
-        r = params.goal_r_low + u[0] * (params.goal_r_high - params.goal_r_low)
-        phi = params.goal_phi_low + u[1] * (params.goal_phi_high - params.goal_phi_low)
-        x, y = r * jnp.cos(phi), r * jnp.sin(phi)
-        if self.spec.first_quadrant:
-            x, y = jnp.abs(x), jnp.abs(y)
-        return jnp.stack([x, y, params.goal_z])
+        """[spec.goal_size] goal from ``spec.n_goal_uniforms`` uniforms in
+        [0, 1) (:func:`dmarl_jax.core.goals.sample`)."""
+        return goals.sample(self.spec.goal_mode, self.spec.first_quadrant, u, params)
 
     # -- the pieces of reset and step ----------------------------------------
     def start(
@@ -288,19 +311,14 @@ class ReachEnv:
         if tables is None:
             return EnvState(q=q, goal=state.goal, t=state.t + 1)
         trig = joint_trig(robot, state.q) if state.trig is None else state.trig
-        turned = rotate(trig, tables.step[jnp.arange(robot.n_joints), actions])
-        # A clipped joint that hit a limit takes the limit's exact pair.
-        clipped = ~robot.wrap & ~robot.prismatic
-        trig = jnp.where(
-            (clipped & (unclipped < robot.lower))[:, None],
-            tables.lower,
-            jnp.where((clipped & (unclipped > robot.upper))[:, None], tables.upper, turned),
-        )
+        trig = rotated.advance(robot, trig, actions, unclipped, tables)
         return EnvState(q=q, goal=state.goal, t=state.t + 1, trig=trig)
 
     def evaluate(self, state: EnvState, params: EnvParams) -> Evaluation:
         """Observation, reward and episode end of arriving in ``state``
         (after ``state.t`` steps of its episode): one kinematics pass."""
+        if self.spec.goal_mode == "pose":
+            return self._evaluate_pose(state, params)
         if state.trig is None:
             pos = position_single(params.robot, state.q)
         else:
@@ -319,128 +337,32 @@ class ReachEnv:
             )
         return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached, truncated=truncated)
 
-    # -- gymnax's protocol ----------------------------------------------------
-    @property
-    def default_params(self) -> EnvParams:
-        """The params ``reset`` and ``step`` use when given none."""
-        if self._params is None:
-            raise ValueError(
-                "this ReachEnv has no default params: pass params to reset and step, or build "
-                "the env with dmarl_jax.make(name) or ReachEnv(spec, params)"
-            )
-        return self._params
-
-    @property
-    def name(self) -> str:
-        return self._name
-
-    @property
-    def num_actions(self) -> int:
-        """Choices of each joint's agent (the action is one per joint:
-        :meth:`action_space`)."""
-        return self.spec.n_actions
-
-    def action_space(self, params: EnvParams | None = None) -> spaces.MultiDiscrete:
-        """[J] int32, one increment index in 0 .. n_actions - 1 per joint."""
-        return spaces.MultiDiscrete([self.spec.n_actions] * self.spec.n_joints)
-
-    def observation_space(self, params: EnvParams | None = None):
-        """``indices``: MultiDiscrete, [J] states in 0 .. n_states - 1;
-        ``continuous``: a Box, float32 [2 J + 9] (gymnax's Box where gymnax is
-        installed; see :mod:`dmarl_jax.core.spaces`)."""
-        J = self.spec.n_joints
-        if self.spec.observation == "continuous":
-            low, high = observations.continuous_bounds(J)
-            return spaces.box(low, high, (observations.n_features(J),), jnp.float32)
-        return spaces.MultiDiscrete([self.spec.n_states] * J)
-
-    def reset_env(self, key, params: EnvParams, state: EnvState | None = None, tables: JointTrigTables | None = None):
-        """(obs, state) of a new episode with a goal drawn from ``key``.
-        ``state`` (optional) is the finished episode's, from which
-        ``continue`` mode starts. ``tables``: the ``rotated`` kinematics'
-        (:meth:`trig_tables`; computed from ``params`` when not given)."""
-        u = jax.random.uniform(key, (self.spec.n_goal_uniforms,), jnp.float32)
-        new = self.start(self.sample_goal(u, params), params, state, tables)
-        return self.evaluate(new, params).obs, new
-
-    def reset(
-        self, key, params: EnvParams | None = None, state: EnvState | None = None, tables: JointTrigTables | None = None
-    ):
-        """:meth:`reset_env` with :attr:`default_params` when ``params`` is None."""
-        return self.reset_env(key, self.default_params if params is None else params, state, tables)
-
-    def step_env(
-        self, key, state: EnvState, action: jnp.ndarray, params: EnvParams, tables: JointTrigTables | None = None
-    ):
-        """One step with one action per joint ([J] int32 indices into
-        ``params.increments``), without a reset.
-
-        Returns:
-          (obs, state, reward, terminated, info): info has the end-effector
-          ``pos``, the ``distance`` to the goal and ``truncated`` (the step
-          limit is hit without reaching the goal). ``key`` is unused (the
-          dynamics are deterministic).
-        """
-        del key
-        new = self.advance(state, action, params, tables)
-        ev = self.evaluate(new, params)
-        return ev.obs, new, ev.reward, ev.terminated, {**_info(ev), "truncated": ev.truncated}
-
-    def step(
-        self,
-        key,
-        state: EnvState,
-        action: jnp.ndarray,
-        params: EnvParams | None = None,
-        tables: JointTrigTables | None = None,
-    ):
-        """gymnax's step: :meth:`step_env`, and where the episode ended the
-        next one's first observation and state (towards a goal drawn from
-        ``key``; in ``continue`` mode from where this one ended).
-
-        Returns:
-          (obs, state, reward, terminated, truncated, info). ``truncated``
-          is the step limit hit without reaching the goal (never both).
-          info: ``pos``, ``distance``, ``terminated``, ``truncated`` and
-          ``final_observation``, the finished episode's last observation
-          (``obs`` itself where the episode goes on).
-        """
-        params = self.default_params if params is None else params
-        key_step, key_reset = jax.random.split(key)
-        obs_step, stepped, reward, terminated, info = self.step_env(key_step, state, action, params, tables)
-        truncated = info["truncated"]
-        done = terminated | truncated
-        obs_reset, started = self.reset_env(key_reset, params, stepped, tables)
-        new = jax.tree.map(lambda a, b: jnp.where(done, a, b), started, stepped)
-        obs = jnp.where(done, obs_reset, obs_step)
-        info = {**info, "terminated": terminated, "final_observation": obs_step}
-        return obs, new, reward, terminated, truncated, info
-
-    def get_obs(self, state: EnvState, params: EnvParams | None = None, key=None) -> jnp.ndarray:
-        """The observation of ``state``."""
-        return self.evaluate(state, self.default_params if params is None else params).obs
-
-    def observe(self, key, state: EnvState, action, params: EnvParams) -> jnp.ndarray:
-        """gymnax 1.1's observation hook: :meth:`get_obs`."""
-        del key, action
-        return self.get_obs(state, params)
-
-    def is_terminated(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
-        """The goal is reached: the reward kind's success rule (within
-        ``tolerance``; with the ``authors`` reward, also the elbow joint >= 0)."""
-        return self.evaluate(state, params).terminated
-
-    def is_terminal(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
-        """gymnax's legacy name of :meth:`is_terminated`."""
-        return self.is_terminated(state, params)
-
-    def is_truncated(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
-        """The step limit is hit without reaching the goal."""
-        return self.evaluate(state, params).truncated
-
-    def discount(self, state: EnvState, params: EnvParams) -> jnp.ndarray:
-        """0.0 where the goal is reached, 1.0 elsewhere."""
-        return jnp.where(self.is_terminated(state, params), 0.0, 1.0)
+    def _evaluate_pose(self, state: EnvState, params: EnvParams) -> Evaluation:
+        """:meth:`evaluate` towards a ``pose`` goal: success needs the
+        reward kind's rule on the position's distance and the rotation
+        angle within ``angle_tolerance``; the reward reads the combined
+        distance; each agent sees the 729 goal reaching indices of
+        :func:`~dmarl_jax.core.observations.pose_goal_index` (and its bin)."""
+        robot = params.robot
+        if state.trig is None:
+            rot, pos = pose_single(robot, state.q)
+        else:
+            d = robot.d + jnp.where(robot.prismatic, state.q, 0.0)
+            rot, pos = pose_from_trig(robot, state.trig[:, 0], state.trig[:, 1], d)
+        err = goals.pose_error(state.goal, rot, pos, params.angle_scale)
+        q_elbow = state.q[self.spec.elbow_joint]
+        reached = rewards.success(self.spec.reward_kind, err.position, params.tolerance, q_elbow) & (
+            err.angle <= params.angle_tolerance
+        )
+        truncated = (state.t >= self.spec.max_steps) & ~reached
+        r = rewards.reward(self.spec.reward_kind, err.distance, reached, truncated, q_elbow, params.reward)
+        g = observations.pose_goal_index(
+            pos, goals.goal_position(state.goal), err.rotation, params.dead_zone, params.angle_scale
+        )
+        obs = observations.states(robot, state.q, g, self.spec.n_bins, self.spec.angle_mode)
+        return Evaluation(
+            obs=obs, pos=pos, distance=err.distance, reward=r, terminated=reached, truncated=truncated, pose=err
+        )
 
     def autostep(
         self,
@@ -460,14 +382,17 @@ class ReachEnv:
 
         Returns:
           (obs [J], state, reward, terminated, truncated, info); info has
-          ``pos`` and ``distance``.
+          ``pos`` and ``distance`` (:func:`~dmarl_jax.core.protocol.info_of`).
         """
         stepped = self.advance(state, actions, params, tables)
         started = self.start(goal, params, state, tables)
         new = jax.tree.map(lambda a, b: jnp.where(reset, a, b), started, stepped)
         ev = self.evaluate(new, params)
-        return (ev.obs, new, jnp.where(reset, 0.0, ev.reward), ev.terminated & ~reset, ev.truncated & ~reset, _info(ev))
-
-
-def _info(ev: Evaluation) -> dict:
-    return {"pos": ev.pos, "distance": ev.distance}
+        return (
+            ev.obs,
+            new,
+            jnp.where(reset, 0.0, ev.reward),
+            ev.terminated & ~reset,
+            ev.truncated & ~reset,
+            info_of(ev),
+        )

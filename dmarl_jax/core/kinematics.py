@@ -50,37 +50,50 @@ def dh_transform(theta, d, a, alpha) -> jnp.ndarray:
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
+def tool_transform(tool: jnp.ndarray) -> jnp.ndarray:
+    """[4, 4] the translation by ``tool`` [3] (the tool frame in the last
+    link's frame: same axes, origin at the tool point)."""
+    return jnp.eye(4, dtype=jnp.float32).at[:3, 3].set(jnp.asarray(tool, jnp.float32))
+
+
 def _link_transforms_single(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
     theta, d = _joint_values(robot, q)
     A = dh_transform(theta, d, robot.a, robot.alpha)  # [J, 4, 4]
     frames = [A[0]]
     for i in range(1, robot.n_joints):
         frames.append(frames[-1] @ A[i])
+    if robot.tool is not None:
+        frames.append(frames[-1] @ tool_transform(robot.tool))
     return jnp.stack(frames, axis=0)
 
 
 def link_transforms(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
-    """All frames T_0_i for i = 1..J.
+    """All frames T_0_i for i = 1..J, and the tool frame where the robot
+    has a tool.
 
     Args:
       robot: the chain.
       q: [..., J] joint variables.
 
     Returns:
-      [..., J, 4, 4], entry i the transform of frame i+1 in the base frame.
+      [..., J, 4, 4], entry i the transform of frame i+1 in the base frame;
+      with a tool [..., J + 1, 4, 4], the last entry the tool frame
+      T_0_J T_tool (:func:`tool_transform`).
     """
     return _over_leading_axes(_link_transforms_single, robot, q)
 
 
 def forward_kinematics(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
-    r"""End-effector transform T_0_J = A_1 A_2 ... A_J (standard DH).
+    r"""End-effector transform T_0_J = A_1 A_2 ... A_J (standard DH), times
+    the tool's translation T_tool where the robot has a tool.
 
     Args:
       robot: the chain (fields [J]).
       q: [..., J] joint variables (rad for revolute joints).
 
     Returns:
-      [..., 4, 4] transform of the last frame in the base frame.
+      [..., 4, 4] transform of the tool frame (the last frame without a
+      tool) in the base frame.
     """
     return _over_leading_axes(lambda r, x: _link_transforms_single(r, x)[-1], robot, q)
 
@@ -99,19 +112,22 @@ def position_single(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:
       q: [J] joint variables of one configuration.
 
     Returns:
-      [3] end-effector position in the base frame.
+      [3] end-effector (tool point) position in the base frame.
     """
     theta, d = _joint_values(robot, q)
     return position_from_trig(robot, jnp.cos(theta), jnp.sin(theta), d)
 
 
-def position_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.ndarray) -> jnp.ndarray:
-    """:func:`position_single` from each joint's cos and sin of theta_i [J]
-    and its d_i [J] (:func:`joint_trig` gives the pair of a pose; the
-    ``rotated`` kinematics carry it from step to step)."""
+Rows = tuple[tuple[Any, ...], ...]
+
+
+def _chain(robot: Robot, ct, st, d, rotation: bool) -> tuple[Rows, tuple[Any, ...]]:
+    """(R, p) of the last frame as nested tuples: p its origin [3]; R its
+    rotation [3][3] where ``rotation`` is set, otherwise that of frame J - 1
+    (all the origin needs)."""
     ca, sa = jnp.cos(robot.alpha), jnp.sin(robot.alpha)
 
-    def link(i: int) -> tuple[tuple[tuple[Any, ...], ...], tuple[Any, ...]]:
+    def link(i: int) -> tuple[Rows, tuple[Any, ...]]:
         c, s = ct[..., i], st[..., i]
         # Columns of R_i = Rz(theta) Rx(alpha) and its offset p_i.
         Ri = ((c, -s * ca[i], s * sa[i]), (s, c * ca[i], -c * sa[i]), (0.0, sa[i], ca[i]))
@@ -122,11 +138,48 @@ def position_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.nd
     for i in range(1, robot.n_joints):
         Ri, pi = link(i)
         p = tuple(p[r] + R[r][0] * pi[0] + R[r][1] * pi[1] + R[r][2] * pi[2] for r in range(3))
-        if i + 1 < robot.n_joints:
+        if i + 1 < robot.n_joints or rotation:
             R = tuple(
                 tuple(R[r][0] * Ri[0][k] + R[r][1] * Ri[1][k] + R[r][2] * Ri[2][k] for k in range(3)) for r in range(3)
             )
+    return R, p
+
+
+def _tool_point(R: Rows, p: tuple[Any, ...], tool: jnp.ndarray) -> tuple[Any, ...]:
+    """p + R tool, row by row."""
+    return tuple(p[r] + R[r][0] * tool[0] + R[r][1] * tool[1] + R[r][2] * tool[2] for r in range(3))
+
+
+def position_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.ndarray) -> jnp.ndarray:
+    """:func:`position_single` from each joint's cos and sin of theta_i [J]
+    and its d_i [J] (:func:`joint_trig` gives the pair of a pose; the
+    ``rotated`` kinematics carry it from step to step)."""
+    R, p = _chain(robot, ct, st, d, rotation=robot.tool is not None)
+    if robot.tool is not None:
+        p = _tool_point(R, p, robot.tool)
     return jnp.stack([jnp.asarray(x, jnp.float32) for x in p])
+
+
+def pose_from_trig(robot: Robot, ct: jnp.ndarray, st: jnp.ndarray, d: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(R [3, 3], p [3]) of the tool frame (the last frame without a tool)
+    in the base frame, from the joints' (cos, sin) of theta_i and d_i [J]:
+    the rotation and position of :func:`forward_kinematics`, the position
+    equal to :func:`position_from_trig`'s."""
+    R, p = _chain(robot, ct, st, d, rotation=True)
+    if robot.tool is not None:
+        p = _tool_point(R, p, robot.tool)
+    ref = jnp.asarray(p[0], jnp.float32)
+    rot = jnp.stack(
+        [jnp.stack([jnp.broadcast_to(jnp.asarray(x, jnp.float32), ref.shape) for x in row], -1) for row in R], -2
+    )
+    return rot, jnp.stack([jnp.asarray(x, jnp.float32) for x in p])
+
+
+def pose_single(robot: Robot, q: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(R [3, 3], p [3]) of the tool frame of one configuration q [J]
+    (:func:`pose_from_trig`)."""
+    theta, d = _joint_values(robot, q)
+    return pose_from_trig(robot, jnp.cos(theta), jnp.sin(theta), d)
 
 
 def joint_trig(robot: Robot, q: jnp.ndarray) -> jnp.ndarray:

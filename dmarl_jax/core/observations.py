@@ -14,6 +14,30 @@ ANGLE_MODES = ("relative", "absolute")
 #: :func:`continuous`'s float32 vector.
 KINDS = ("indices", "continuous")
 N_GOAL_INDICES = 27  # sign of the Cartesian error on x, y, z: 3 x 3 x 3
+#: ``pose`` goals: the position's 27 signs times the orientation error's 27.
+N_POSE_GOAL_INDICES = N_GOAL_INDICES * N_GOAL_INDICES
+
+
+def sign_index(err: jnp.ndarray, dead_zone) -> jnp.ndarray:
+    """9 c_0 + 3 c_1 + c_2 in [0, 27) of a vector err [3], c_k = 0, 1, 2 for
+    err_k below -dead_zone, within [-dead_zone, dead_zone], or above it."""
+    c = jnp.where(err > dead_zone, 2, jnp.where(err < -dead_zone, 0, 1)).astype(jnp.int32)
+    return c[0] * 9 + c[1] * 3 + c[2]
+
+
+def n_goal_indices(goal_mode: str) -> int:
+    """Goal reaching indices of ``goal_mode``: 27, or 27 x 27 for ``pose``."""
+    return N_POSE_GOAL_INDICES if goal_mode == "pose" else N_GOAL_INDICES
+
+
+def pose_goal_index(pos, goal_pos, rotation, dead_zone, angle_scale) -> jnp.ndarray:
+    """The goal reaching index of a ``pose`` goal, in [0, 729): the
+    position's :func:`goal_index` times 27 plus the :func:`sign_index` of
+    the orientation error's rotation vector [3] (tool frame,
+    :func:`dmarl_jax.core.goals.orientation_error`) times
+    ``angle_scale``, so one ``dead_zone`` (a length) bands both: a rotation
+    component counts as zero within dead_zone / angle_scale rad."""
+    return goal_index(pos, goal_pos, dead_zone) * N_GOAL_INDICES + sign_index(angle_scale * rotation, dead_zone)
 
 
 def goal_index(pos: jnp.ndarray, goal: jnp.ndarray, dead_zone) -> jnp.ndarray:
@@ -31,9 +55,7 @@ def goal_index(pos: jnp.ndarray, goal: jnp.ndarray, dead_zone) -> jnp.ndarray:
     Returns:
       int32 scalar.
     """
-    err = goal - pos
-    c = jnp.where(err > dead_zone, 2, jnp.where(err < -dead_zone, 0, 1)).astype(jnp.int32)
-    return c[0] * 9 + c[1] * 3 + c[2]
+    return sign_index(goal - pos, dead_zone)
 
 
 def joint_features(robot: Robot, q: jnp.ndarray, angle_mode: str) -> jnp.ndarray:
@@ -86,21 +108,29 @@ def observe(robot: Robot, q, pos, goal, dead_zone, n_bins, angle_mode: str) -> j
     otherwise also its own joint bin (the paper's text). A tuple gives each
     agent its own count.
     """
-    g = goal_index(pos, goal, dead_zone)
+    return states(robot, q, goal_index(pos, goal, dead_zone), n_bins, angle_mode)
+
+
+def states(robot: Robot, q, g, n_bins, angle_mode: str) -> jnp.ndarray:
+    """[J] int32 state index of each agent from the goal reaching index g:
+    g * max_bins + bin_i (:func:`observe`)."""
     return g * max_bins(n_bins) + joint_bins(robot, q, n_bins, angle_mode)
 
 
-def n_states(n_bins) -> int:
-    """Number of states of one agent's table (the largest agent's)."""
-    return N_GOAL_INDICES * max_bins(n_bins)
+def n_states(n_bins, n_goal: int = N_GOAL_INDICES) -> int:
+    """Number of states of one agent's table (the largest agent's), with
+    ``n_goal`` goal reaching indices (:func:`n_goal_indices`)."""
+    return n_goal * max_bins(n_bins)
 
 
 def reach_scale(robot: Robot) -> jnp.ndarray:
     """The traced twin of :func:`dmarl_jax.core.robots.reach_bound`: the sum
     of every link's |a| and |d| plus each prismatic joint's largest travel,
-    at least 1e-6 (positions are divided by it)."""
+    plus the tool's length, at least 1e-6 (positions are divided by it)."""
     travel = jnp.maximum(jnp.abs(robot.lower), jnp.abs(robot.upper))
     reach = jnp.sum(jnp.abs(robot.a) + jnp.abs(robot.d)) + jnp.sum(jnp.where(robot.prismatic, travel, 0.0))
+    if robot.tool is not None:
+        reach = reach + jnp.sqrt(jnp.sum(jnp.square(robot.tool)))
     return jnp.maximum(reach, 1e-6)
 
 

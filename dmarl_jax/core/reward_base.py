@@ -78,7 +78,7 @@ class Reward(NamedTuple):
       max_abs: ``max_abs(rw, d) -> bound``: an upper bound on |reward| at
         any distance up to ``d`` (>= 1), in NumPy arithmetic; ``rw``'s
         numbers and ``d`` may be arrays with one entry per setting of a
-        sweep (:func:`dmarl_jax.config.checks.max_abs_reward`).
+        sweep (:func:`dmarl_jax.config.numerics.max_abs_reward`).
       magnitude_keys: the keys that set that bound, for messages.
       success: ``success(d, tolerance, q_elbow) -> bool``, whether the
         state is the goal (the episode terminates there); default

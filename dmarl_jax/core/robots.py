@@ -31,6 +31,11 @@ class Robot(NamedTuple):
       wrap: [J] bool, True for a continuous revolute joint whose value wraps
         into [-pi, pi) instead of being clipped to [lower, upper].
       home: [J] the home pose an episode starts from.
+      tool: [3] the tool point's translation in the last link's frame, or
+        None (no tool: the last frame's origin is the end effector). None
+        is an empty pytree node, so ``robot.tool is not None`` is decided
+        when a function is traced: a robot without a tool runs the
+        kinematics of the last frame alone, operation for operation.
     """
 
     theta: jnp.ndarray
@@ -42,6 +47,7 @@ class Robot(NamedTuple):
     upper: jnp.ndarray
     wrap: jnp.ndarray
     home: jnp.ndarray
+    tool: jnp.ndarray | None = None
 
     @property
     def n_joints(self) -> int:
@@ -81,6 +87,30 @@ def make_robot(
         wrap=jnp.asarray(np.asarray(wrap, bool)),
         home=f32(home),
     )
+
+
+def with_tool(robot: Robot, tool: Sequence[float] | None) -> Robot:
+    """``robot`` with a tool point ``tool`` = (x, y, z) in its last link's
+    frame (float32 [3]), or without one (None).
+
+    Raises:
+      ValueError: ``tool`` does not have three finite entries.
+    """
+    if tool is None:
+        return robot._replace(tool=None)
+    t = np.asarray(tool, np.float64)
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise ValueError(f"tool must be three finite numbers (x, y, z in the last link's frame), got {tool!r}")
+    return robot._replace(tool=jnp.asarray(t.astype(np.float32)))
+
+
+def tool_length(robot: Robot) -> float:
+    """|tool| in float64, 0 without a tool (a tool held as a NumPy array of
+    None counts as none)."""
+    tool = robot.tool
+    if tool is None or np.shape(tool) != (3,):
+        return 0.0
+    return float(np.linalg.norm(np.asarray(tool, np.float64)))
 
 
 def planar_chain(n_links: int, lengths: Sequence[float] | None = None, continuous: bool = True) -> Robot:
@@ -253,12 +283,15 @@ def puma560() -> Robot:
 def reach_bound(robot: Robot, lower=None, upper=None) -> float:
     """An upper bound on the end effector's distance from the base: the sum
     of every link's |a| and |d|, plus each prismatic joint's largest
-    travel within [lower, upper] (default: its limits)."""
+    travel within [lower, upper] (default: its limits), plus the tool's
+    length (:func:`tool_length`)."""
     lower = robot.lower if lower is None else lower
     upper = robot.upper if upper is None else upper
     a, d = np.abs(np.asarray(robot.a, np.float64)), np.abs(np.asarray(robot.d, np.float64))
     travel = np.maximum(np.abs(np.asarray(lower, np.float64)), np.abs(np.asarray(upper, np.float64)))
-    return float(np.sum(a + d) + np.sum(np.where(np.asarray(robot.prismatic), travel, 0.0)))
+    bound = float(np.sum(a + d) + np.sum(np.where(np.asarray(robot.prismatic), travel, 0.0)))
+    length = tool_length(robot)
+    return bound + length if length else bound
 
 
 ROBOTS = {"planar_3link": planar_3link, "scara": scara, "planar_chain": planar_chain, "puma560": puma560, "dh": dh}

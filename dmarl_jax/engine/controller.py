@@ -190,7 +190,7 @@ def evaluate_tables(
     Args:
       cfg: the config the tables were trained with (one setting).
       q_tables: [R, N, S, A].
-      goals: [G, 3].
+      goals: [G, goal_size] (3, or 12 for pose goals).
       chained: each goal from where the last ended instead of from home.
       record: also return the joint paths [R, G, max_steps + 1, J].
 
@@ -284,7 +284,7 @@ def goal_bytes(spec: TrainSpec, record: bool = False, tables: int = 1) -> dict:
     """
     J = spec.env.n_joints
     out = tables * greedy.reach_bytes(spec, record)
-    inputs = 3 * 4 + 8 + J * 4 + spec.env.n_goal_uniforms * 4
+    inputs = spec.env.goal_size * 4 + 8 + J * 4 + spec.env.n_goal_uniforms * 4
     carry = out + tables * inputs
     return {"output": out, "inputs": inputs, "device": CARRY_COPIES * carry + out + inputs}
 
@@ -371,5 +371,5 @@ def check_goals(
 
 
 def sample_goals(cfg: dict, key, n: int) -> jnp.ndarray:
-    """[n, 3] goals from the config's goal distribution."""
+    """[n, goal_size] goals from the config's goal distribution."""
     return greedy.sample_goals(C.train_spec(cfg), C.params(cfg).env, key, n)

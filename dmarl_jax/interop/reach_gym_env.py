@@ -49,7 +49,8 @@ class ReachGymEnv(gymnasium.Env):
     "indices"``), or a float32 Box [2 J + 9] (``"continuous"``).
 
     ``reset(seed=None, options=None)`` -> (obs, info); ``options={"goal":
-    [x, y, z]}`` sets the episode's goal instead of drawing one.
+    [x, y, z]}`` sets the episode's goal instead of drawing one (a pose
+    goal: the position, then the rotation row by row, 12 numbers).
     ``step(action)`` -> (obs, reward: float, terminated: bool, truncated:
     bool, info). info: ``distance`` (float, to the goal), ``pos`` (float32
     [3], the end effector) and ``is_success`` (bool, the goal is reached:
@@ -101,7 +102,7 @@ class ReachGymEnv(gymnasium.Env):
         else:
             self._episode += 1
         last = None if fresh or self.gymnax_env.spec.start != "continue" else self._state
-        goal = goal_option(options, (3,))
+        goal = goal_option(options, (self.gymnax_env.spec.goal_size,))
         state, obs, info = self._programs.reset(
             jnp.asarray(self._words), jnp.int32(self._episode), self.env_params, goal, last, jnp.bool_(False)
         )

@@ -48,7 +48,8 @@ class ReachVectorEnv(VectorEnv):
 
     ``reset(seed=None, options=None)``: ``seed`` an int (lane i gets seed +
     i), a list with one int or None per lane, or None; ``options={"goal":
-    g}`` with g [3] or [B, 3] sets the goals.
+    g}`` with g [G] or [B, G] sets the goals (G = 3, or 12 for a pose
+    goal: the position, then the rotation row by row).
     """
 
     # An instance attribute, as VectorEnv declares it; __init__ gives each instance its own copy.
@@ -112,7 +113,7 @@ class ReachVectorEnv(VectorEnv):
         self._seeded[:] = True
         previous = jnp.zeros(B, jnp.int32) if self._episode is None else self._episode + 1
         episode = jnp.where(jnp.asarray(fresh), 0, previous)
-        goal = goal_option(options, (B, 3))
+        goal = goal_option(options, (B, self.gymnax_env.spec.goal_size))
         last = self._states if self.gymnax_env.spec.start == "continue" else None
         states, obs, info = self._programs.vreset(
             jnp.asarray(self._words), episode, self.env_params, goal, last, jnp.asarray(fresh)

@@ -38,7 +38,8 @@ def animate_arm(
       robot: the chain.
       paths: [N, L, J] joint paths, NaN after each episode's end (e.g.
         :meth:`dmarl_jax.engine.controller.Controller.follow` with ``record=True``).
-      goals: [N, 3].
+      goals: [N, 3] positions, or [N, 12] pose goals (their positions
+        are drawn).
       out_path: the .gif to write.
       tolerance: success radius, drawn around the goal in 2D.
       max_frames: frames are subsampled evenly down to this many.
@@ -49,7 +50,7 @@ def animate_arm(
       the path written.
     """
     paths = np.asarray(paths, np.float32)
-    goals = np.asarray(goals, np.float32)
+    goals = np.asarray(goals, np.float32)[:, :3]
     seq = [(i, q) for i, p in enumerate(paths) for q in valid_rows(p)]
     if not seq:
         raise ValueError("animate_arm: every path is empty")

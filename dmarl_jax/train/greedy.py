@@ -60,7 +60,8 @@ def greedy_actions(spec: TrainSpec, q_tables, obs, words, tie_break: str = "firs
 
 
 def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
-    """Returns ``reach(q_tables, params, goal [3], q0 [J], key) -> Reach``:
+    """Returns ``reach(q_tables, params, goal [G], q0 [J], key) -> Reach``
+    (G = ``spec.env.goal_size``):
     one greedy episode from pose q0 (``key`` feeds a random tie-break)."""
     env = ReachEnv(spec.env)
     J, L, W = spec.env.n_joints, spec.env.max_steps, spec.select_words
@@ -88,17 +89,18 @@ def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
                 path = path.at[st.t].set(st.q)
             return st, obs, info["distance"], reached, path
 
-        # A goal already within the tolerance at the start needs no step.
-        st, _, dist, success, path = jax.lax.while_loop(
-            cond, body, (state, ev.obs, ev.distance, ev.distance <= params.tolerance, path)
-        )
+        # A goal already within the tolerance at the start needs no step (a
+        # pose goal: within both tolerances).
+        done = ev.terminated if ev.pose is not None else ev.distance <= params.tolerance
+        st, _, dist, success, path = jax.lax.while_loop(cond, body, (state, ev.obs, ev.distance, done, path))
         return Reach(steps=st.t, success=success, final_distance=dist, q_final=st.q, path=path)
 
     return reach
 
 
 def sample_goals(spec: TrainSpec, params: EnvParams, key, n: int) -> jnp.ndarray:
-    """[n, 3] goals from the task's own goal distribution."""
+    """[n, G] goals from the task's own goal distribution (G =
+    ``spec.env.goal_size``)."""
     u = jax.random.uniform(key, (n, spec.env.n_goal_uniforms), jnp.float32)
     return jax.vmap(ReachEnv(spec.env).sample_goal, in_axes=(0, None))(u, params)
 
@@ -109,7 +111,7 @@ _JITTED: dict = {}
 def rollouts(
     spec: TrainSpec, tie_break: str = "first", record: bool = False, chained: bool = False, over_tables: bool = False
 ):
-    """The jitted ``fn(q_tables, params, goals [G, 3], q0, keys [G]) -> Reach``.
+    """The jitted ``fn(q_tables, params, goals [G, goal_size], q0, keys [G]) -> Reach``.
 
     ``chained=False``: every goal independently from its own start pose
     (q0 [G, J]), vmapped; ``chained=True``: one goal after another, each from

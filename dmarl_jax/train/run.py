@@ -33,7 +33,8 @@ def draw_words(key, index, n_words: int) -> jnp.ndarray:
 
 
 def episode_goals(spec: TrainSpec, key, params: Params) -> jnp.ndarray:
-    """[K, 3] the goals of a run's K episodes, each from its own draw."""
+    """[K, G] the goals of a run's K episodes (G = ``spec.env.goal_size``),
+    each from its own draw."""
     env = ReachEnv(spec.env)
     G = spec.env.n_goal_uniforms
     idx = jnp.uint32(GOAL_DRAW) + jnp.arange(spec.episodes, dtype=jnp.uint32)
@@ -51,7 +52,7 @@ def _schedule(fixed, traced, K):
 
 
 def episode_tables(spec: TrainSpec, key, params: Params):
-    """(goals [K, 3], epsilon [K], alpha [K], the ``rotated`` kinematics'
+    """(goals [K, G], epsilon [K], alpha [K], the ``rotated`` kinematics'
     JointTrigTables or None) of a run's K episodes: what a run computes
     before its loop."""
     ap, K = params.agent, spec.episodes
@@ -110,7 +111,7 @@ def make_step(spec: TrainSpec):
     """Returns ``step(state, params) -> state``: one loop iteration of one
     run (vmappable)."""
     env = ReachEnv(spec.env)
-    K = spec.episodes
+    K, G = spec.episodes, spec.env.goal_size
     n_agents, S, _ = spec.table_shape
     arch, learner, tie_break = spec.architecture, spec.learner, spec.tie_break
     W = spec.select_words
@@ -128,11 +129,11 @@ def make_step(spec: TrainSpec):
         words = draw_words(st.key, st.n, spec.words_per_step)
         ep_c = jnp.minimum(st.ep, K - 1)
         episode = st.episodes[ep_c]
-        eps, alpha = episode[3], episode[4]
+        eps, alpha = episode[G], episode[G + 1]
 
         # The env's step, or (fresh) the start of episode ep towards its goal.
         obs_env, env_new, r, reached, truncated, info = env.autostep(
-            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, episode[:3], st.trig
+            st.env, arch.env_actions(st.act, spec.env), params.env, fresh, episode[:G], st.trig
         )
         dist = info["distance"]
         term = reached & active
@@ -178,7 +179,7 @@ def make_step(spec: TrainSpec):
         if n_trace:
             slot = jnp.where(active, trace_slot(st.ep), n_trace)
             trace_q = trace_q.at[slot, env_new.t].set(env_new.q, mode="drop")
-            trace_goal = trace_goal.at[jnp.where(fresh, slot, n_trace)].set(env_new.goal, mode="drop")
+            trace_goal = trace_goal.at[jnp.where(fresh, slot, n_trace)].set(env_new.goal[:3], mode="drop")
 
         keep = lambda new, old: jnp.where(active, new, old)
         return st._replace(

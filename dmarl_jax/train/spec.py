@@ -152,6 +152,7 @@ def param_layout(spec: TrainSpec) -> Params:
     joint = f"one per joint, spec.env.n_joints = {J}"
     scalar = _Leaf((), f32, "a scalar")
     robot: dict[str, Any] = {f: _Leaf((J,), flag if f in _BOOL_ROBOT_FIELDS else f32, joint) for f in Robot._fields}
+    robot["tool"] = _Leaf((3,), f32, "a translation (x, y, z), or None without a tool")
     env: dict[str, Any] = {f: scalar for f in EnvParams._fields}
     env.update({f: _Leaf((J,), f32, joint) for f in _PER_JOINT_ENV_FIELDS})
     env.update({f: _Leaf((A,), f32, f"one per action, spec.env.n_actions = {A}") for f in _PER_ACTION_ENV_FIELDS})
@@ -228,7 +229,7 @@ def check_params(spec: TrainSpec, params, batch: int | None = None) -> None:
     under ``jax.jit``, so finiteness is checked only where they are concrete
     (a call outside any trace, or a direct call of this function, say before
     a ``jax.jit``); tracer leaves are skipped. Configs reach the engine
-    finite (:mod:`dmarl_jax.config.schema` refuses inf and NaN).
+    finite (:mod:`dmarl_jax.config.values` refuses inf and NaN).
 
     Dtypes are compared as JAX sees its inputs: float64 arrays and Python
     floats become float32 when 64-bit mode is off (the default), the cast
@@ -247,6 +248,8 @@ def check_params(spec: TrainSpec, params, batch: int | None = None) -> None:
         (``params.env.robot.a has shape (2,), the spec needs (3,) ...``).
     """
     for path, want, x in _leaves(param_layout(spec), params, "params"):
+        if x is None and path.endswith(".robot.tool"):
+            continue
         if not hasattr(x, "shape") and not isinstance(x, (float, int, np.generic)):
             raise ValueError(f"{path} must be an array ({want.why}, {want.dtype}), got {type(x).__name__}")
         shape = tuple(np.shape(x))
@@ -291,8 +294,9 @@ class RunState(NamedTuple):
     q: jnp.ndarray  # [N, S, A] float32
     extra: jnp.ndarray  # the learner's extra table [N, S, A] (lenient temperatures); otherwise [0]
     d_prev: jnp.ndarray  # shaping: [1] float32 distance before the step; otherwise [0]
-    # [K, 5] float32 of every episode: its goal (x, y, z), epsilon and
-    # learning rate (one row gathered per iteration).
+    # [K, G + 2] float32 of every episode: its goal (G = env.goal_size:
+    # x, y, z, then a pose goal's rotation), epsilon and learning rate (one
+    # row gathered per iteration).
     episodes: jnp.ndarray
     # [K, 4] float32 per-episode logs: steps, success (0 or 1), return and
     # final distance (one row written per episode; the schema bounds
@@ -300,7 +304,7 @@ class RunState(NamedTuple):
     logs: jnp.ndarray
     start_distance: jnp.ndarray  # [K] float32
     trace_q: jnp.ndarray  # [T, max_steps + 1, J] float32
-    trace_goal: jnp.ndarray  # [T, 3] float32
+    trace_goal: jnp.ndarray  # [T, 3] float32 (a goal's position)
 
 
 class TrainResult(NamedTuple):

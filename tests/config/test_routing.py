@@ -82,6 +82,7 @@ ROWS = {
     "robot.lower": ([-1.0, -1.0, -1.0], {"params.env.robot.lower", "params.env.goal_q_low"}, "dh"),
     "robot.upper": ([1.0, 1.0, 1.0], {"params.env.robot.upper", "params.env.goal_q_high"}, "dh"),
     "robot.home": ([0.5, 0.0, 0.0], {"params.env.robot.home"}, "dh"),
+    "robot.tool": ([0.0, 0.0, 0.5], {"params.env.robot.tool"}, "dh"),
     "env.max_steps": (30, {"spec.env.max_steps"}, "planar"),
     "env.tolerance": (2.0, {"params.env.tolerance"}, "planar"),
     "env.start": ("continue", {"spec.env.start"}, "planar"),
@@ -95,6 +96,8 @@ ROWS = {
     "env.goal_phi_high": (1.0, {"params.env.goal_phi_high"}, "planar"),
     "env.first_quadrant": (True, {"spec.env.first_quadrant"}, "planar"),
     "env.goal_z": (1.5, {"params.env.goal_z"}, "planar"),
+    "env.angle_tolerance": (0.3, {"params.env.angle_tolerance"}, "planar"),
+    "env.angle_scale": (0.2, {"params.env.angle_scale"}, "planar"),
     "observation.kind": ("continuous", {"spec.env.observation"}, "planar"),
     "observation.joint_bins": (3, {"spec.env.n_bins"}, "planar"),
     "observation.angle": ("relative", {"spec.env.angle_mode"}, "planar"),
@@ -196,7 +199,7 @@ def leaves(cfg) -> dict:
             out.update({f"spec.env.{g.name}": getattr(value, g.name) for g in dataclasses.fields(value)})
         else:
             out[f"spec.{f.name}"] = value
-    for path, leaf in jax.tree_util.tree_leaves_with_path(params):
+    for path, leaf in jax.tree_util.tree_leaves_with_path(params, is_leaf=lambda x: x is None):  # None: no tool
         out["params" + jax.tree_util.keystr(path)] = np.asarray(leaf)
     return out
 

@@ -11,7 +11,7 @@ shared, so it is not repeated per joint) and picks one action per joint:
   receives the decoded per-joint actions.
 
 All functions are pure and work on int32 arrays; the sizes they index are
-bounded by the table-size guard of :mod:`dmarl_jax.config.checks`, so
+bounded by the table-size guard of :mod:`dmarl_jax.config.sizes`, so
 ``27 nb**J`` and ``A**J`` fit in int32 whenever a config is accepted.
 """
 
@@ -24,10 +24,10 @@ from dmarl_jax.agents.selection import kth_true
 from dmarl_jax.core import observations
 
 
-def n_states(n_joints: int, n_bins) -> int:
-    """States of the centralized table: 27 * nb**J (nb the largest bin
-    count, at least 1)."""
-    return observations.N_GOAL_INDICES * observations.max_bins(n_bins) ** n_joints
+def n_states(n_joints: int, n_bins, n_goal: int = observations.N_GOAL_INDICES) -> int:
+    """States of the centralized table: n_goal * nb**J (27 goal reaching
+    indices, 729 for ``pose`` goals; nb the largest bin count, at least 1)."""
+    return n_goal * observations.max_bins(n_bins) ** n_joints
 
 
 def n_actions(n_joints: int, n_actions_per_joint: int) -> int:
@@ -37,7 +37,7 @@ def n_actions(n_joints: int, n_actions_per_joint: int) -> int:
 
 def table_shape(spec) -> tuple:
     """(1 agent, 27 nb**J states, A**J joint actions)."""
-    return (1, n_states(spec.n_joints, spec.n_bins), n_actions(spec.n_joints, spec.n_actions))
+    return (1, n_states(spec.n_joints, spec.n_bins, spec.n_goal_indices), n_actions(spec.n_joints, spec.n_actions))
 
 
 def _powers(base: int, n: int) -> jnp.ndarray:

@@ -9,12 +9,12 @@ import jax
 
 from dmarl_jax.agents.base import Architecture
 from dmarl_jax.agents.selection import epsilon_greedy
-from dmarl_jax.core import observations
 
 
 def table_shape(spec) -> tuple:
-    """(J agents, 27 x max(bins, 1) states, A actions)."""
-    return (spec.n_joints, observations.n_states(spec.n_bins), spec.n_actions)
+    """(J agents, 27 x max(bins, 1) states (27 x 27 x max(bins, 1) for
+    ``pose`` goals), A actions)."""
+    return (spec.n_joints, spec.n_states, spec.n_actions)
 
 
 def select(rows, epsilon, words, spec, tie_break="random"):
