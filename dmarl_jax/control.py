@@ -281,7 +281,8 @@ def _run(args) -> int:
     seconds = time.perf_counter() - t0
     print(
         f"greedy policy (ties: {args.tie_break}), {args.goals} fresh goals (seed {args.seed}), "
-        f"step limit {spec.max_steps}, tolerance {float(params.tolerance):g}:"
+        f"step limit {spec.max_steps}, tolerance {float(params.tolerance):g}"
+        + (f" and {float(params.angle_tolerance):g} rad:" if spec.goal_mode == "pose" else ":")
     )
     print(_stats_line("each goal from the home pose", home))
     print(_stats_line("goals in a row (from the last pose)", chain))

@@ -332,3 +332,13 @@ def test_its_own_files_are_replaced_atomically(tmp_path, cfg_file, capsys):
     assert back.cfg["env"]["max_steps"] == 10 and back.info["restarts"] == 1
     new_gif = gif.read_bytes()
     assert new_gif != old_gif and control_cli.is_marked_gif(new_gif)
+
+
+def test_a_pose_task_prints_both_tolerances(tmp_path, capsys):
+    cfg = C.load("puma560_pose")
+    cfg["experiment"].update(restarts=2, episodes=2)
+    cfg["env"]["max_steps"] = 20
+    (tmp_path / "pose.toml").write_text(C.dumps(cfg))
+    assert control_cli.main(["--config", str(tmp_path / "pose.toml"), "--goals", "3"]) == 0
+    head = [line for line in capsys.readouterr().out.splitlines() if line.startswith("greedy policy")]
+    assert len(head) == 1 and head[0].endswith("step limit 20, tolerance 0.02 and 0.2 rad:"), head
