@@ -1,7 +1,8 @@
 """A random search of PPO's hyperparameters on one arm, confirmed on fresh seeds.
 
 ``python experiments/ppo_search.py --config paper_planar [--total-steps 300000] [--candidates 12]
-[--seeds 4] [--confirm-seeds 64] [--out FILE.json]``
+[--seeds 4] [--confirm-seeds 64] [--out FILE.json]``, or
+``python experiments/ppo_search.py --reconfirm FILE.json --total-steps T --out FILE2.json``
 
 Every candidate draws PPO's traced hyperparameters (learning rate, entropy
 coefficient, discount, GAE lambda, clip range, value coefficient, gradient
@@ -13,7 +14,10 @@ converged counted as the whole budget (lower is better). The best candidate
 is then run on ``--confirm-seeds`` seeds never used in the search (seeds
 1000 on), scored with :func:`dmarl_jax.baselines.scoring.score`, and timed
 alone on one seed (compile apart). Prints each candidate's score and writes
-everything to ``--out``.
+everything to ``--out``. ``--reconfirm`` takes a record this script wrote and
+runs its best candidate's confirmation (and the one-seed timing) again with
+``--total-steps`` steps per seed, keeping the search's candidates and scores
+(``search_total_steps`` says at which budget they were scored).
 """
 
 from __future__ import annotations
@@ -80,19 +84,9 @@ def censored_steps(s: dict, budget: int) -> float:
     return conv * med + (1 - conv) * budget
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="paper_planar")
-    ap.add_argument("--total-steps", type=int, default=300_000)
-    ap.add_argument("--candidates", type=int, default=12)
-    ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--confirm-seeds", type=int, default=64)
-    ap.add_argument("--search-seed", type=int, default=0)
-    ap.add_argument("--out", default=None)
-    args = ap.parse_args(argv)
-
-    env, params = dmarl_jax.make(args.config, observation={"kind": "continuous"})
-    base = ppo.PPOConfig(total_steps=args.total_steps)
+def search(env, params, base: ppo.PPOConfig, args) -> tuple[list[dict], list[float], int]:
+    """(candidates, their scores, the best one's index): every candidate on
+    ``args.seeds`` seeds, one vmapped program."""
     cands = candidates(args.candidates, args.search_seed)
     hypers = [base.replace(**c).hyper() for c in cands for _ in range(args.seeds)]
     seeds = [s for _ in cands for s in range(args.seeds)]
@@ -111,7 +105,33 @@ def main(argv=None):
             f"  {i:2d} score {scores[-1]:9.0f}  converged {s['converged']:.2f}  final {s['final_success_rate']:.2f}  "
             + " ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in c.items())
         )
-    best = int(np.argmin(scores))
+    return cands, scores, int(np.argmin(scores))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="paper_planar")
+    ap.add_argument("--total-steps", type=int, default=300_000)
+    ap.add_argument("--candidates", type=int, default=12)
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--confirm-seeds", type=int, default=64)
+    ap.add_argument("--search-seed", type=int, default=0)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--reconfirm", metavar="FILE.json", default=None, help="a record of this script's to confirm again")
+    args = ap.parse_args(argv)
+
+    base = ppo.PPOConfig(total_steps=args.total_steps)
+    if args.reconfirm:
+        with open(args.reconfirm) as f:
+            searched = json.load(f)
+        args.config, args.seeds = searched["config"], searched["search_seeds"]
+        cands, scores, best = searched["candidates"], searched["scores"], searched["best"]
+        search_steps = searched.get("search_total_steps", searched["total_steps"])
+        env, params = dmarl_jax.make(args.config, observation={"kind": "continuous"})
+    else:
+        env, params = dmarl_jax.make(args.config, observation={"kind": "continuous"})
+        cands, scores, best = search(env, params, base, args)
+        search_steps = base.steps_run
     tuned = base.replace(**cands[best])
     print(f"best: candidate {best}")
 
@@ -135,6 +155,7 @@ def main(argv=None):
     record = {
         "config": args.config,
         "total_steps": tuned.steps_run,
+        "search_total_steps": search_steps,
         "search_seeds": args.seeds,
         "candidates": cands,
         "scores": scores,

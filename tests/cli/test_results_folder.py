@@ -240,7 +240,9 @@ def _catches_sigint(pid: int) -> bool:
 def test_ctrl_c_at_any_moment_stops_with_exit_130(tmp_path, delay):
     out = tmp_path / "run"
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    # Started in the background of a shell, where SIGINT is ignored by default.
+    # Started in the background of a shell, where SIGINT is ignored by default. The run (1,024 restarts
+    # in chunks of 4) lasts several seconds past the longest delay even on an idle machine, so that
+    # every delay lands while it runs rather than in the interpreter's exit.
     cmd = [
         sys.executable,
         "-m",
@@ -248,7 +250,7 @@ def test_ctrl_c_at_any_moment_stops_with_exit_130(tmp_path, delay):
         "--config",
         str(SMOKE),
         "--set",
-        "experiment.restarts=64",
+        "experiment.restarts=1024",
         "--set",
         "experiment.episodes=50",
         "--chunk-runs",
