@@ -19,7 +19,8 @@ _SEARCHED = {
     "symlog": True,
 }
 
-#: The PUMA 560's winner (8 candidates, the first 8 of the same draws).
+#: The PUMA 560's winner (8 candidates, the first 8 of the same draws, scored at 400,000 steps per
+#: seed; confirmed at 1,200,000).
 _SEARCHED_PUMA = {
     "lr": 0.0008109581224658475,
     "ent_coef": 0.0008921046942302738,
@@ -35,5 +36,5 @@ _SEARCHED_PUMA = {
 TUNED: dict[str, dict] = {
     "paper_planar": {**_SEARCHED, "total_steps": 300_000},
     "paper_scara": {**_SEARCHED, "total_steps": 500_000},
-    "puma560_tuned": {**_SEARCHED_PUMA, "total_steps": 400_000},
+    "puma560_tuned": {**_SEARCHED_PUMA, "total_steps": 1_200_000},
 }
