@@ -73,9 +73,9 @@ def row_stats(res, cfg, seed: int) -> dict:
     runs, episodes to convergence with its CI over the converged runs, final
     success, table entries, run-steps/s."""
     s = tables.summaries(res)[0]
-    success, steps = res.arrays["success"][0], res.arrays["steps"][0]
-    e = metrics.episodes_to_convergence(success, steps, cfg["metrics"]["definition"])
-    lo, hi = metrics.bootstrap_ci((e >= 0).astype(np.float64), seed=seed)
+    lo, hi = metrics.converged_ci(
+        res.arrays["success"][0], res.arrays["steps"][0], cfg["metrics"]["definition"], seed=seed
+    )
     return {
         "runs": int(s["runs"]),
         "converged": s["converged"],

@@ -166,10 +166,7 @@ def base_config(robot: str, restarts: int, seed: int, name: str) -> dict:
 def converged_ci(res, i: int) -> tuple[float, float]:
     """Bootstrap 95% CI of setting i's converged fraction: the library's
     percentile bootstrap of the mean, over the runs' converged (1) or not (0)."""
-    e = metrics.episodes_to_convergence(
-        res.arrays["success"][i], res.arrays["steps"][i], res.cfg["metrics"]["definition"]
-    )
-    return metrics.bootstrap_ci((e >= 0).astype(float))
+    return metrics.converged_ci(res.arrays["success"][i], res.arrays["steps"][i], res.cfg["metrics"]["definition"])
 
 
 def stats_of(res) -> list[dict]:

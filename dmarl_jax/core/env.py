@@ -316,53 +316,54 @@ class ReachEnv(GymnaxProtocol):
 
     def evaluate(self, state: EnvState, params: EnvParams) -> Evaluation:
         """Observation, reward and episode end of arriving in ``state``
-        (after ``state.t`` steps of its episode): one kinematics pass."""
-        if self.spec.goal_mode == "pose":
-            return self._evaluate_pose(state, params)
-        if state.trig is None:
-            pos = position_single(params.robot, state.q)
-        else:
-            d = params.robot.d + jnp.where(params.robot.prismatic, state.q, 0.0)
-            pos = position_from_trig(params.robot, state.trig[:, 0], state.trig[:, 1], d)
-        dist = distance(state.goal, pos)
-        q_elbow = state.q[self.spec.elbow_joint]
-        reached = rewards.success(self.spec.reward_kind, dist, params.tolerance, q_elbow)
-        truncated = (state.t >= self.spec.max_steps) & ~reached
-        r = rewards.reward(self.spec.reward_kind, dist, reached, truncated, q_elbow, params.reward)
-        if self.spec.observation == "continuous":
-            obs = observations.continuous(params.robot, state.q, pos, state.goal)
-        else:
-            obs = observations.observe(
-                params.robot, state.q, pos, state.goal, params.dead_zone, self.spec.n_bins, self.spec.angle_mode
-            )
-        return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached, truncated=truncated)
+        (after ``state.t`` steps of its episode): one kinematics pass.
 
-    def _evaluate_pose(self, state: EnvState, params: EnvParams) -> Evaluation:
-        """:meth:`evaluate` towards a ``pose`` goal: success needs the
-        reward kind's rule on the position's distance and the rotation
-        angle within ``angle_tolerance``; the reward reads the combined
-        distance; each agent sees the 729 goal reaching indices of
+        Towards a ``pose`` goal success needs the reward kind's rule on the
+        position's distance and the rotation angle within
+        ``angle_tolerance``, the reward reads the combined distance, and
+        each agent sees the 729 goal reaching indices of
         :func:`~dmarl_jax.core.observations.pose_goal_index` (and its bin)."""
-        robot = params.robot
-        if state.trig is None:
-            rot, pos = pose_single(robot, state.q)
+        rot, pos = self._tool(state, params)
+        kind, q_elbow = self.spec.reward_kind, state.q[self.spec.elbow_joint]
+        if rot is None:
+            err = None
+            dist = distance(state.goal, pos)
+            reached = rewards.success(kind, dist, params.tolerance, q_elbow)
         else:
-            d = robot.d + jnp.where(robot.prismatic, state.q, 0.0)
-            rot, pos = pose_from_trig(robot, state.trig[:, 0], state.trig[:, 1], d)
-        err = goals.pose_error(state.goal, rot, pos, params.angle_scale)
-        q_elbow = state.q[self.spec.elbow_joint]
-        reached = rewards.success(self.spec.reward_kind, err.position, params.tolerance, q_elbow) & (
-            err.angle <= params.angle_tolerance
-        )
+            err = goals.pose_error(state.goal, rot, pos, params.angle_scale)
+            dist = err.distance
+            reached = rewards.success(kind, err.position, params.tolerance, q_elbow) & (
+                err.angle <= params.angle_tolerance
+            )
         truncated = (state.t >= self.spec.max_steps) & ~reached
-        r = rewards.reward(self.spec.reward_kind, err.distance, reached, truncated, q_elbow, params.reward)
-        g = observations.pose_goal_index(
-            pos, goals.goal_position(state.goal), err.rotation, params.dead_zone, params.angle_scale
-        )
-        obs = observations.states(robot, state.q, g, self.spec.n_bins, self.spec.angle_mode)
-        return Evaluation(
-            obs=obs, pos=pos, distance=err.distance, reward=r, terminated=reached, truncated=truncated, pose=err
-        )
+        r = rewards.reward(kind, dist, reached, truncated, q_elbow, params.reward)
+        obs = self._observe(state, params, pos, err)
+        return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached, truncated=truncated, pose=err)
+
+    def _tool(self, state: EnvState, params: EnvParams) -> tuple[jnp.ndarray | None, jnp.ndarray]:
+        """(rotation [3, 3], position [3]) of the tool in ``state``; the
+        rotation only towards ``pose`` goals (None otherwise), from the
+        carried (cos, sin) pairs where the kinematics are ``rotated``."""
+        robot, pose = params.robot, self.spec.goal_mode == "pose"
+        if state.trig is None:
+            return pose_single(robot, state.q) if pose else (None, position_single(robot, state.q))
+        ct, st = state.trig[:, 0], state.trig[:, 1]
+        d = robot.d + jnp.where(robot.prismatic, state.q, 0.0)
+        return pose_from_trig(robot, ct, st, d) if pose else (None, position_from_trig(robot, ct, st, d))
+
+    def _observe(self, state: EnvState, params: EnvParams, pos: jnp.ndarray, err: PoseError | None) -> jnp.ndarray:
+        """Each agent's observation of ``state`` (tool at ``pos``; ``err``
+        its :class:`~dmarl_jax.core.goals.PoseError` towards a ``pose``
+        goal, else None)."""
+        robot, spec = params.robot, self.spec
+        if err is not None:
+            g = observations.pose_goal_index(
+                pos, goals.goal_position(state.goal), err.rotation, params.dead_zone, params.angle_scale
+            )
+            return observations.states(robot, state.q, g, spec.n_bins, spec.angle_mode)
+        if spec.observation == "continuous":
+            return observations.continuous(robot, state.q, pos, state.goal)
+        return observations.observe(robot, state.q, pos, state.goal, params.dead_zone, spec.n_bins, spec.angle_mode)
 
     def autostep(
         self,

@@ -105,12 +105,10 @@ def with_tool(robot: Robot, tool: Sequence[float] | None) -> Robot:
 
 
 def tool_length(robot: Robot) -> float:
-    """|tool| in float64, 0 without a tool (a tool held as a NumPy array of
-    None counts as none)."""
-    tool = robot.tool
-    if tool is None or np.shape(tool) != (3,):
+    """|tool| in float64, 0 without a tool."""
+    if robot.tool is None:
         return 0.0
-    return float(np.linalg.norm(np.asarray(tool, np.float64)))
+    return float(np.linalg.norm(np.asarray(robot.tool, np.float64)))
 
 
 def planar_chain(n_links: int, lengths: Sequence[float] | None = None, continuous: bool = True) -> Robot:

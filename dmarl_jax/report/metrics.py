@@ -35,6 +35,7 @@ __all__ = [
     "Definition",
     "best_run",
     "bootstrap_ci",
+    "converged_ci",
     "episodes_to_convergence",
     "first_streak",
     "mean_ci",
@@ -69,6 +70,19 @@ def bootstrap_ci(x: np.ndarray, n_boot: int = 2000, level: float = 0.95, seed: i
     means = x[rng.integers(0, x.size, size=(n_boot, x.size))].mean(axis=1)
     lo, hi = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
     return float(lo), float(hi)
+
+
+def converged_ci(
+    success, steps, definition: str = DEFAULT_DEFINITION, n_boot: int = 2000, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile bootstrap 95% CI of the fraction of R runs that converged
+    (each run 1 or 0 under ``definition``).
+
+    Args:
+      success, steps: [R, K].
+    """
+    e = episodes_to_convergence(success, steps, definition)
+    return bootstrap_ci((e >= 0).astype(np.float64), n_boot=n_boot, seed=seed)
 
 
 def summarize(

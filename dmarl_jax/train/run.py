@@ -17,6 +17,7 @@ from dmarl_jax.agents import schedules
 from dmarl_jax.agents.td import td_error
 from dmarl_jax.core import random, rewards
 from dmarl_jax.core.env import EnvState, ReachEnv, uniforms_from_bits
+from dmarl_jax.core.goals import goal_position
 from dmarl_jax.train.spec import Params, RunState, TrainResult, TrainSpec
 
 # Draw indices at and above this one are the episodes' goals (index
@@ -179,7 +180,7 @@ def make_step(spec: TrainSpec):
         if n_trace:
             slot = jnp.where(active, trace_slot(st.ep), n_trace)
             trace_q = trace_q.at[slot, env_new.t].set(env_new.q, mode="drop")
-            trace_goal = trace_goal.at[jnp.where(fresh, slot, n_trace)].set(env_new.goal[:3], mode="drop")
+            trace_goal = trace_goal.at[jnp.where(fresh, slot, n_trace)].set(goal_position(env_new.goal), mode="drop")
 
         keep = lambda new, old: jnp.where(active, new, old)
         return st._replace(

@@ -119,11 +119,13 @@ class Params(NamedTuple):
 @dataclasses.dataclass(frozen=True)
 class _Leaf:
     """What one leaf of a run's :class:`Params` must be: its shape (without
-    a batch axis), its dtype, and the reason for the shape."""
+    a batch axis), its dtype, the reason for the shape, and whether it may
+    be None (an empty node: a robot without a tool)."""
 
     shape: tuple
     dtype: np.dtype
     why: str
+    optional: bool = False
 
 
 #: The Robot fields that are flags (bool); every other Robot field is float32.
@@ -152,7 +154,7 @@ def param_layout(spec: TrainSpec) -> Params:
     joint = f"one per joint, spec.env.n_joints = {J}"
     scalar = _Leaf((), f32, "a scalar")
     robot: dict[str, Any] = {f: _Leaf((J,), flag if f in _BOOL_ROBOT_FIELDS else f32, joint) for f in Robot._fields}
-    robot["tool"] = _Leaf((3,), f32, "a translation (x, y, z), or None without a tool")
+    robot["tool"] = _Leaf((3,), f32, "a translation (x, y, z), or None without a tool", optional=True)
     env: dict[str, Any] = {f: scalar for f in EnvParams._fields}
     env.update({f: _Leaf((J,), f32, joint) for f in _PER_JOINT_ENV_FIELDS})
     env.update({f: _Leaf((A,), f32, f"one per action, spec.env.n_actions = {A}") for f in _PER_ACTION_ENV_FIELDS})
@@ -248,7 +250,7 @@ def check_params(spec: TrainSpec, params, batch: int | None = None) -> None:
         (``params.env.robot.a has shape (2,), the spec needs (3,) ...``).
     """
     for path, want, x in _leaves(param_layout(spec), params, "params"):
-        if x is None and path.endswith(".robot.tool"):
+        if x is None and want.optional:
             continue
         if not hasattr(x, "shape") and not isinstance(x, (float, int, np.generic)):
             raise ValueError(f"{path} must be an array ({want.why}, {want.dtype}), got {type(x).__name__}")
