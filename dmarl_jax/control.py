@@ -8,8 +8,11 @@ and architecture that training accepts works here.
 Whatever would refuse the run is checked before any training: the memory
 and time of the goals' rollouts (:func:`dmarl_jax.engine.controller.check_goals`)
 and where the files go (:mod:`dmarl_jax.engine.paths`). ``--save`` and
-``--gif`` write atomically and replace only a file this command wrote (a
-controller file; a GIF carrying :data:`GIF_MARK`).
+``--gif`` write atomically and replace only a file the library wrote there,
+as its folder's ledger records (:mod:`dmarl_jax.engine.owned`); their
+folders' locks are held from before training to after the last write.
+An animation carries :data:`GIF_MARK` (what wrote it; not what makes it
+replaceable).
 """
 
 from __future__ import annotations
@@ -26,9 +29,9 @@ import numpy as np
 from dmarl_jax import config as C
 from dmarl_jax.agents.base import TIE_BREAKS
 from dmarl_jax.cli_common import OneLineParser, command, int_in
-from dmarl_jax.engine import controller as ctl, files
+from dmarl_jax.engine import controller as ctl, files, owned
 from dmarl_jax.engine.controller import Controller, ControllerFileError
-from dmarl_jax.engine.paths import PathError, check_new_file
+from dmarl_jax.engine.paths import PathError
 from dmarl_jax.engine.plan import PlanError
 from dmarl_jax.train.greedy import Reach
 
@@ -41,8 +44,7 @@ MAX_GIF_GOALS = 100
 #: written; 1,000 frames are a minute at 15 frames per second).
 MAX_GIF_FRAMES = 1000
 #: The comment every animation of this command carries (a GIF89a comment
-#: extension right after the header and colour table): an existing --gif
-#: target is replaced only when it has it.
+#: extension right after the header and colour table).
 GIF_MARK = b"written by python -m dmarl_jax.control"
 
 
@@ -84,12 +86,12 @@ def parse_args(argv):
         help="equal Q values: lowest action index (default) or random",
     )
     p.add_argument(
-        "--save", metavar="FILE.npz", help="write the trained controller here (replaces only a controller file)"
+        "--save", metavar="FILE.npz", help="write the trained controller here (replaces only a file the library wrote)"
     )
     p.add_argument(
         "--gif",
         metavar="FILE.gif",
-        help="animate the arm over consecutive goals (replaces only an animation of this command)",
+        help="animate the arm over consecutive goals (replaces only a file the library wrote)",
     )
     p.add_argument(
         "--gif-goals",
@@ -168,39 +170,18 @@ def is_marked_gif(data: bytes) -> bool:
     return start is not None and data[start : start + len(_mark_block())] == _mark_block()
 
 
-def _is_own_gif(path) -> bool:
-    try:
-        with open(path, "rb") as f:
-            return is_marked_gif(f.read(13 + 3 * 256 + len(_mark_block())))
-    except OSError:
-        return False
-
-
 def check_targets(args) -> None:
     """Refuses, before any work, a --save or --gif that cannot be written or
-    that names a file this library did not write.
+    that names a file the library did not write there
+    (:func:`dmarl_jax.engine.owned.check_file`).
 
     Raises:
-      PathError: one line naming the flag, the path and why.
+      PathError, owned.NotOwnedError: one line naming the flag, the path and why.
     """
     if args.save:
-        check_new_file(args.save, "--save")
-        if os.path.lexists(args.save) and not ctl.is_controller_file(args.save):
-            raise PathError(
-                f"--save {args.save}: exists and is not a dmarl_jax controller file; it is left as "
-                f"it is (remove it or choose another name)"
-            )
+        owned.check_file(args.save, "--save")
     if args.gif:
-        _check_gif(args.gif)
-
-
-def _check_gif(path) -> None:
-    check_new_file(path, "--gif")
-    if os.path.lexists(path) and not _is_own_gif(path):
-        raise PathError(
-            f"--gif {path}: exists and is not an animation written by this command; it is left "
-            f"as it is (remove it or choose another name)"
-        )
+        owned.check_file(args.gif, "--gif")
 
 
 def write_gif(path, draw) -> Path:
@@ -210,16 +191,16 @@ def write_gif(path, draw) -> Path:
     renamed over ``path``.
 
     Raises:
-      PathError: ``path`` has become a file this command did not write.
+      owned.NotOwnedError: ``path`` has become a file the library did not write.
       OSError: it cannot be written.
     """
     path = Path(path)
-    _check_gif(path)
+    owned.check_file(path, "--gif")
     fd, tmp = tempfile.mkstemp(prefix=f"{files.TEMP_PREFIX}animation.", suffix=".gif", dir=path.parent)
     os.close(fd)
     try:
         draw(tmp)
-        files.atomic_write_bytes(path, mark_gif(Path(tmp).read_bytes()))
+        owned.write_file(path, mark_gif(Path(tmp).read_bytes()))
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -230,6 +211,23 @@ def write_gif(path, draw) -> Path:
 
 
 def _run(args) -> int:
+    held: list[owned.Owner] = []
+    try:
+        check_targets(args)
+        # Held from before training to after the last write: no other writer of those folders meanwhile.
+        for target, flag in ((args.save, "--save"), (args.gif, "--gif")):
+            if target:
+                held.append(owned.hold(Path(target).parent, flag))
+        return _control(args)
+    except (PathError, owned.NotOwnedError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    finally:
+        for owner in held:
+            owner.release()
+
+
+def _control(args) -> int:
     try:
         check_targets(args)
         if args.load:
@@ -262,7 +260,7 @@ def _run(args) -> int:
             )
             if args.save:
                 print(f"saved {ctrl.save(args.save)}")
-    except (C.ConfigError, ControllerFileError, PathError, PlanError, ValueError) as err:
+    except (C.ConfigError, ControllerFileError, PathError, PlanError, ValueError) as err:  # NotOwnedError too
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
@@ -318,11 +316,11 @@ def _run(args) -> int:
 
         try:
             out = write_gif(args.gif, draw)
-        except PathError as err:
+        except owned.NotOwnedError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
         except OSError as err:
-            print(f"error: --gif {args.gif}: cannot write it: {err.strerror or err}", file=sys.stderr)
+            print(f"error: --gif {err.filename or args.gif}: cannot write it: {err.strerror or err}", file=sys.stderr)
             return 2
         print(f"animation written to {out} ({int(run.success.sum())}/{args.gif_goals} goals reached)")
     return 0

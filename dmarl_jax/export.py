@@ -4,8 +4,9 @@ setting x restart x episode (:func:`dmarl_jax.report.long_table.episode_table`).
 
 Without ``--out`` the table goes to stdout as CSV (``... > episodes.csv``).
 With ``--out`` it is written atomically, as CSV or parquet (``--format``,
-else the file's suffix), and an existing file is replaced only when it is a
-table this command wrote. Every file of the folder is checked as it is
+else the file's suffix), and an existing file is replaced only when its
+folder's ledger records it as the library wrote it
+(:mod:`dmarl_jax.engine.owned`); the folder's lock is held meanwhile. Every file of the folder is checked as it is
 read; a folder that is damaged or not finished is one line on stderr, exit
 status 2.
 """
@@ -17,7 +18,7 @@ import sys
 
 from dmarl_jax import config as C
 from dmarl_jax.cli_common import OneLineParser, command
-from dmarl_jax.engine import folder, store
+from dmarl_jax.engine import folder, owned, store
 from dmarl_jax.engine.paths import PathError
 from dmarl_jax.report import episodes
 
@@ -32,8 +33,7 @@ def parse_args(argv):
     p.add_argument(
         "--out",
         metavar="FILE",
-        help="write the table here (.csv or .parquet; replaces only a table this command wrote); "
-        "default: CSV on stdout",
+        help="write the table here (.csv or .parquet; replaces only a file the library wrote); default: CSV on stdout",
     )
     p.add_argument(
         "--format", choices=episodes.FORMATS, help="csv or parquet (default: from the --out suffix; CSV on stdout)"
@@ -59,15 +59,35 @@ def _stdout(table) -> int:
 
 
 def _run(args) -> int:
+    owner = None
     try:
         if args.out is not None:
-            episodes.check_target(args.out, "--out")
+            target = episodes.check_target(args.out, "--out")
             fmt = episodes.table_format(args.out, args.format, "--out")
             episodes.require(fmt)
-        table = episodes.episode_table(folder.load_experiments(args.results))
-    except (store.ResultsError, C.ConfigError, folder.FolderError, episodes.EpisodeTableError, PathError) as err:
+            # Held until the table is written: no other writer of its folder meanwhile.
+            owner = owned.hold(target.parent, "--out")
+        return _export(args, owner)
+    except (
+        store.ResultsError,
+        C.ConfigError,
+        folder.FolderError,
+        episodes.EpisodeTableError,
+        PathError,
+        owned.NotOwnedError,
+    ) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    finally:
+        if owner is not None:
+            owner.release()
+
+
+def _export(args, owner) -> int:
+    try:
+        table = episodes.episode_table(folder.load_experiments(args.results))
+    except (store.ResultsError, C.ConfigError, folder.FolderError, episodes.EpisodeTableError):
+        raise
     except (OSError, KeyError, ValueError, TypeError) as err:
         print(
             f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})", file=sys.stderr
@@ -76,13 +96,9 @@ def _run(args) -> int:
     if args.out is None:
         return _stdout(table)
     try:
-        print(episodes.write_episode_table(args.out, table, fmt))
-    except (episodes.EpisodeTableError, PathError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        print(episodes.write_episode_table(args.out, table, args.format))
     except OSError as err:
-        # A failed rename names the temporary file first and the target second.
-        print(f"error: --out {args.out}: cannot write it: {err.strerror or err}", file=sys.stderr)
+        print(f"error: --out {err.filename or args.out}: cannot write it: {err.strerror or err}", file=sys.stderr)
         return 2
     return 0
 

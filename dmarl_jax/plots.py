@@ -1,7 +1,8 @@
 """``python -m dmarl_jax.plots RESULTS_DIR [--out DIR] [--dpi N]``: every
 figure of a results folder (the paper's Figs. 7 to 10 for an experiment of
 one setting, a sweep's heatmap and curves), drawn again without rerunning
-it."""
+it. The figures go into a new or empty folder or one the library wrote,
+and replace only figures it wrote there (:mod:`dmarl_jax.engine.owned`)."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import numpy as np
 
 from dmarl_jax import config as C
 from dmarl_jax.cli_common import OneLineParser, command, int_in
-from dmarl_jax.engine import folder, store
-from dmarl_jax.engine.paths import PathError, check_folder
+from dmarl_jax.engine import folder, owned, store
+from dmarl_jax.engine.paths import PathError
 
 #: The highest --dpi (a sweep's curves at 1,000 dpi are a 9,600 x 3,600 image).
 MAX_DPI = 1000
@@ -71,12 +72,15 @@ def check_arrays(res, results) -> None:
 
 def _run(args) -> int:
     out = Path(args.out) if args.out else Path(args.results) / "plots"
+    flag = "--out" if args.out else None
     try:
         experiments = folder.load_experiments(args.results)
         for res in experiments:
             check_arrays(res, args.results)
-        check_folder(out, "--out" if args.out else None)
-    except (store.ResultsError, C.ConfigError, folder.FolderError, PlotsError, PathError) as err:
+        if not args.out:
+            folder.adopt_plots(Path(args.results))
+        owner = owned.hold(out, flag, new=True)
+    except (store.ResultsError, C.ConfigError, folder.FolderError, PlotsError, PathError, owned.NotOwnedError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except (OSError, KeyError, ValueError, TypeError) as err:
@@ -84,16 +88,21 @@ def _run(args) -> int:
             f"error: {args.results}: cannot read it as a results folder ({type(err).__name__}: {err})", file=sys.stderr
         )
         return 2
-    from dmarl_jax.report import writers  # noqa: PLC0415 (matplotlib only once there is something to draw)
-
     try:
+        from dmarl_jax.report import writers  # noqa: PLC0415 (matplotlib only once there is something to draw)
+
+        owner.check([n for res in experiments for n in writers.figure_names(res)], flag)
         for res in experiments:
             for path in writers.write_experiment_figures(out, res, dpi=args.dpi):
                 print(path)
-    except OSError as err:
-        # A failed rename names the temporary file first and the figure second.
-        print(f"error: cannot write {err.filename2 or err.filename or out}: {err.strerror or err}", file=sys.stderr)
+    except owned.NotOwnedError as err:
+        print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:
+        print(f"error: cannot write {err.filename or out}: {err.strerror or err}", file=sys.stderr)
+        return 2
+    finally:
+        owner.release()
     return 0
 
 

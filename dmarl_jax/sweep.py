@@ -14,28 +14,14 @@ each chunk as it finishes (so an interrupted sweep continues with
 
 from __future__ import annotations
 
-import signal
 import sys
+from pathlib import Path
 
-
-def _interrupted_early(signum, frame):
-    import os  # noqa: PLC0415
-
-    print("\ninterrupted; nothing was written", file=sys.stderr, flush=True)
-    os._exit(130 if signum == signal.SIGINT else 143)  # nothing to clean up yet
-
-
-if __name__ == "__main__":  # Ctrl-C while the imports below load JAX: one line, exit 130
-    for _sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(_sig, _interrupted_early)
-
-from pathlib import Path  # noqa: E402
-
-from dmarl_jax import config as C  # noqa: E402
-from dmarl_jax.engine import execute, final, folder, interrupts, session, shards  # noqa: E402
-from dmarl_jax.engine.session import DEFAULT_CONFIGS  # noqa: E402
-from dmarl_jax.report import tables  # noqa: E402
-from dmarl_jax.sweep_flags import options, parse_args  # noqa: E402
+from dmarl_jax import config as C
+from dmarl_jax.engine import execute, final, folder, interrupts, session, shards
+from dmarl_jax.engine.session import DEFAULT_CONFIGS
+from dmarl_jax.report import tables
+from dmarl_jax.sweep_flags import options, parse_args
 
 __all__ = ["DEFAULT_CONFIGS", "main", "parse_args"]
 
@@ -57,18 +43,27 @@ def _error(message: str) -> int:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = parse_args(argv)
-    if args.list_configs:
-        print("\n".join(C.shipped_listing()))
-        return 0
+    """The command's exit status; Ctrl-C or SIGTERM at any moment gives 130
+    or 143. With no ``argv`` (as the program) a signal after the work exits
+    with its status at once (:class:`interrupts.Interrupts`' ``last``)."""
+    program = argv is None
+    argv = sys.argv[1:] if program else list(argv)
     where: dict = {}
-    with interrupts.Interrupts() as caught:
-        try:
-            return _main(args, argv, where, caught.stop)
-        except KeyboardInterrupt:
-            print(f"\ninterrupted; {session.interrupted(where.get('out'))}", file=sys.stderr)
-            return caught.exit_code
+    caught = interrupts.Interrupts(last=program)
+    try:
+        with caught:
+            args = parse_args(argv)
+            if args.list_configs:
+                print("\n".join(C.shipped_listing()))
+                return 0
+            code = _main(args, argv, where, caught.stop)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; {session.interrupted(where.get('out'))}", file=sys.stderr)
+        return caught.exit_code
+    if caught.stop():  # the signal came as the work ended
+        print("\ninterrupted as it ended; its work was done", file=sys.stderr)
+        return caught.exit_code
+    return code
 
 
 def _main(args, argv, where: dict, stop) -> int:

@@ -1,6 +1,6 @@
 """Search for a protocol that solves the paper's task in half its episodes.
 
-``python experiments/search_best.py --robot planar|scara [--samples 96] [--restarts 50] [--top 12]
+``python experiments/search_best.py --robot planar|scara|puma560_pose [--samples 96] [--restarts 50] [--top 12]
 [--recheck 400] [--confirm 1000] [--seed 101] [--confirm-seed 202] [--out DIR] [--devices N]``
 
 The task stays the paper protocol's (``configs/paper_<robot>.toml``): the
@@ -10,7 +10,13 @@ whose elbow condition is part of what counts as reaching the goal. Free:
 the learner, the tie-break, alpha, gamma, epsilon and their decays, Q's
 initial value, the reward's beta and n and potential-based shaping, joint
 bins, the dead zone of the goal index, and the step size up to 0.05 rad per
-step per joint.
+step per joint. ``--robot puma560_pose`` searches the pose task of
+``configs/puma560_pose_tuned.toml`` (its robot, tool, goals, both
+tolerances, step limit and 100 episodes stay) with the same free keys, the
+dead zone up to the position tolerance (0.02 m), and rho
+(``env.angle_scale``: the combined distance's weight on the angle, and the
+rotation's dead zone dead_zone / rho); its target is at least 95% of runs
+converged within the 100 episodes.
 
 Three stages, all through the sweep engine:
 
@@ -65,8 +71,11 @@ from dmarl_jax.engine import execute, sharding
 from dmarl_jax.report import metrics, tables
 from dmarl_jax.report.tables import PAPER
 
-#: The paper's mean episodes to convergence, halved: the target.
-TARGET = {"planar": PAPER["planar_3link"]["mean"] / 2, "scara": PAPER["scara"]["mean"] / 2}
+#: The task of each ``--robot``: the config whose task is kept.
+TASKS = {"planar": "paper_planar", "scara": "paper_scara", "puma560_pose": "puma560_pose_tuned"}
+#: The paper's mean episodes to convergence, halved: the target (the pose
+#: task's: convergence within its 100 episodes).
+TARGET = {"planar": PAPER["planar_3link"]["mean"] / 2, "scara": PAPER["scara"]["mean"] / 2, "puma560_pose": 100.0}
 MIN_CONVERGED = 0.95
 MAX_RAD_PER_STEP = 0.05
 
@@ -96,6 +105,14 @@ REWARD_FLOATS = {
     # The authors' kind: the step punishment's scale and exponent; the goal
     # reward and the elbow penalty as the authors'.
     "scara": {"reward.step_beta": [1e-5, 1e-2], "reward.step_n": [1.0, 5.0]},
+    # The continuous kind of the combined distance (m), its weight on the
+    # angle, and a dead zone within the 0.02 m tolerance.
+    "puma560_pose": {
+        "reward.beta": [0.05, 5.0],
+        "reward.n": [0.5, 3.0],
+        "env.angle_scale": [0.02, 0.5],
+        "observation.dead_zone": [0.0, 0.02],
+    },
 }
 #: The float keys of the learners that have their own (``--learners``).
 LEARNER_FLOATS = {
@@ -159,7 +176,7 @@ def rank_key(rank: str):
 
 
 def base_config(robot: str, restarts: int, seed: int, name: str) -> dict:
-    cfg = C.load(f"paper_{robot}")
+    cfg = C.load(TASKS[robot])
     return C.with_overrides(cfg, {"experiment.restarts": restarts, "experiment.seed": seed, "experiment.name": name})
 
 
@@ -205,7 +222,7 @@ def show(rows: list[dict], keys: list[str], n: int = 8, file=sys.stdout):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robot", choices=["planar", "scara"], required=True)
+    ap.add_argument("--robot", choices=list(TASKS), required=True)
     ap.add_argument("--samples", type=int, default=96, help="random settings per static group")
     ap.add_argument("--restarts", type=int, default=50)
     ap.add_argument("--top", type=int, default=12)

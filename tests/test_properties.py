@@ -140,7 +140,8 @@ def raw_configs(draw):
             "angle": draw(st.sampled_from(["relative", "absolute"])),
             "dead_zone": draw(f32(0, 1)),
         },
-        "actions": {"increments": draw(st.lists(f32(-5, 5), min_size=1, max_size=7)), "step": step},
+        # At least one increment that moves a joint (all zeros are refused), first so that a cut keeps it.
+        "actions": {"increments": [draw(f32(0.1, 5)), *draw(st.lists(f32(-5, 5), max_size=6))], "step": step},
         "reward": {
             "kind": draw(st.sampled_from(["continuous", "discrete", "authors"])),
             "beta": draw(f32(1e-6, 1e6)),

@@ -67,3 +67,17 @@ def test_rank_key_orders_by_censored_mean_or_converged_fraction(sb):
     assert [r["mean_censored"] for r in by_censored] == [25.0, 28.0, 30.0]
     by_converged = sorted(rows, key=sb.rank_key("converged"))
     assert [(r["converged"], r["mean_censored"]) for r in by_converged] == [(0.95, 28.0), (0.95, 30.0), (0.9, 25.0)]
+
+
+def test_the_pose_search_keeps_the_task_and_spans_the_tuned_protocol(sb):
+    base = sb.base_config("puma560_pose", 4, 101, "search")
+    tuned = sb.C.load("puma560_pose_tuned")
+    for section, key in [("env", "goal"), ("env", "tolerance"), ("env", "angle_tolerance"), ("env", "max_steps")]:
+        assert base[section][key] == tuned[section][key]
+    assert base["experiment"]["restarts"] == 4 and base["experiment"]["seed"] == 101
+    floats = {**sb.FLOATS, **sb.REWARD_FLOATS["puma560_pose"]}
+    for k, (lo, hi) in floats.items():
+        section, name = k.split(".")
+        assert lo <= tuned[section][name] <= hi, k
+    # The dead zone stays within the position tolerance.
+    assert floats["observation.dead_zone"][1] <= tuned["env"]["tolerance"]

@@ -3,7 +3,7 @@ raw values to it (:mod:`.values`), the checks a config must pass before
 any work (:mod:`.checks`, with its structure in :mod:`.structure`, its
 sizes in :mod:`.sizes`, float32 bounds in :mod:`.numerics` and the reach
 of goals in :mod:`.reach`), sweeps (:mod:`.grids`), files and ``--set``
-(:mod:`.files`), and the build of a run's static spec and traced params
+(:mod:`.files`, with the scans of TOML text in :mod:`.text`), and the build of a run's static spec and traced params
 (:mod:`.build`).
 
 The usual calls: ``config.load(path_or_name)`` (a TOML file, or a shipped

@@ -79,6 +79,7 @@ def env_spec(cfg: dict) -> EnvSpec:
         max_steps=cfg["env"]["max_steps"],
         kinematics=cfg["env"]["kinematics"],
         observation=cfg["observation"]["kind"],
+        action_space=cfg["actions"]["space"],
     )
 
 
@@ -87,12 +88,18 @@ def train_spec(cfg: dict, trace_episodes=(), return_q=False) -> TrainSpec:
 
     Raises:
       ConfigError: ``observation.kind`` is not ``indices`` (the tabular
-        learners index their tables with it).
+        learners index their tables with it), or ``actions.space`` is not
+        ``multidiscrete`` (each joint's learner picks its own increment).
     """
     if cfg["observation"]["kind"] != "indices":
         raise ConfigError(
             f"observation.kind is {cfg['observation']['kind']!r}; the tabular learners need "
             f"'indices' (a continuous observation is for dmarl_jax.make and the PPO baseline)"
+        )
+    if cfg["actions"]["space"] != "multidiscrete":
+        raise ConfigError(
+            f"actions.space is {cfg['actions']['space']!r}; the tabular learners need 'multidiscrete' "
+            f"(one increment per joint; a discrete joint action is for single-agent code through dmarl_jax.make)"
         )
     ag = cfg["agent"]
     return TrainSpec(

@@ -1,19 +1,19 @@
 """Configs as files and text: reading a TOML file or a shipped config by
-name, writing a config back as TOML, and changing values (``--set``), each
-change validated as a whole."""
+name, writing a config back as TOML, and changing values (``--set``: every
+change applied, then the config validated as a whole)."""
 
 from __future__ import annotations
 
 import os
-import re
 import tomllib
 from importlib import resources
 from pathlib import Path
 
 from dmarl_jax.config import grids
-from dmarl_jax.config.checks import Progress, check_settings, validate
+from dmarl_jax.config.checks import Progress, check_consistency, check_settings, validate
 from dmarl_jax.config.schema import ConfigError, field_of, suggest
-from dmarl_jax.config.values import MAX_NESTING, coerce, nesting_error
+from dmarl_jax.config.text import long_integer_error, long_integer_key, too_deep_key
+from dmarl_jax.config.values import coerce, coerce_sections, nesting_error
 
 #: The file suffix of a config; a shipped config's name is its file's stem.
 SUFFIX = ".toml"
@@ -114,7 +114,9 @@ def load(path, progress: Progress | None = None) -> dict:
     Raises:
       ConfigError: the file is missing (and no shipped config has that
         name), unreadable, not TOML, nests arrays too deep
-        (:data:`~dmarl_jax.config.values.MAX_NESTING`), or invalid.
+        (:data:`~dmarl_jax.config.values.MAX_NESTING`), holds an integer
+        too long for Python to read (:func:`long_integer_key` names it),
+        or is invalid.
     """
     path = find(path)
     try:
@@ -125,56 +127,13 @@ def load(path, progress: Progress | None = None) -> dict:
         raw = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ConfigError(f"{path}: not valid TOML: {one_line(err)}") from None
+    except ConfigError:
+        raise
+    except ValueError:  # an integer past Python's int-string digit limit
+        raise long_integer_error(str(path), long_integer_key(text)) from None
     except OSError as err:
         raise ConfigError(f"{path}: cannot read: {err.strerror or err}") from None
     return validate(raw, str(path), progress)
-
-
-# What the nesting scan of TOML text stops at: strings (skipped whole),
-# comments, and the brackets of arrays, inline tables and table headers.
-_TOKEN = re.compile(r'"""|\'\'\'|["\'#\[\]{}]')
-_STRING_END = {
-    '"': re.compile(r'(?:[^"\\\n]|\\.)*"?'),
-    "'": re.compile(r"[^'\n]*'?"),
-    '"""': re.compile(r'(?:[^"\\]|\\.|"(?!""))*(?:"""|$)"{0,2}', re.DOTALL),
-    "'''": re.compile(r"(?:[^']|'(?!''))*(?:'''|$)'{0,2}", re.DOTALL),
-}
-
-
-def too_deep_key(text: str) -> str | None:
-    """The key of the first value of TOML ``text`` whose arrays or inline
-    tables nest more than :data:`~dmarl_jax.config.values.MAX_NESTING`
-    deep (``section.key`` as written), or None. A scan of the brackets
-    outside strings and comments, without recursion: tomllib recurses once
-    per level and would exhaust Python's stack on such a value."""
-    depth, pos, n = 0, 0, len(text)
-    section, value_start = "", 0
-    while True:
-        m = _TOKEN.search(text, pos)
-        if m is None:
-            return None
-        tok, i = m.group(), m.start()
-        if tok in _STRING_END:
-            string = _STRING_END[tok].match(text, i + len(tok))  # matches, if only the empty string
-            pos = n if string is None else string.end()
-        elif tok == "#":
-            end = text.find("\n", i)
-            pos = n if end < 0 else end
-        elif tok in "]}":
-            depth, pos = max(depth - 1, 0), i + 1
-        elif depth == 0 and tok == "[" and not text[text.rfind("\n", 0, i) + 1 : i].strip():
-            # A table header: the section of the keys that follow.
-            end = text.find("\n", i)
-            pos = n if end < 0 else end
-            section = text[i:pos].split("#", 1)[0].strip().strip("[]").strip()
-        else:
-            if depth == 0:
-                value_start = i
-            depth, pos = depth + 1, i + 1
-            if depth > MAX_NESTING:
-                line = text[text.rfind("\n", 0, value_start) + 1 : value_start]
-                key = line.split("=", 1)[0].strip()
-                return f"{section}.{key}" if section else key
 
 
 def one_line(err) -> str:
@@ -239,13 +198,15 @@ def set_sweep_value(cfg: dict, key: str, value, source: str, progress: Progress 
     return out
 
 
-def parse_value(text: str, source: str = "--set"):
+def parse_value(text: str, source: str = "--set", key: str | None = None):
     """Parses the value of a ``--set key=value`` as a TOML value, falling back
     to a bare string (so ``--set robot.name=scara`` works).
 
     Raises:
       ConfigError: the value nests arrays or inline tables deeper than
-        :data:`~dmarl_jax.config.values.MAX_NESTING` (named ``source``).
+        :data:`~dmarl_jax.config.values.MAX_NESTING`, or is an integer too
+        long for Python to read (named ``source``; ``key``, the
+        ``section.key`` set, gives the allowed range).
     """
     toml = f"v = {text}"
     if too_deep_key(toml) is not None:
@@ -254,6 +215,8 @@ def parse_value(text: str, source: str = "--set"):
         return tomllib.loads(toml)["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except ValueError:  # an integer past Python's int-string digit limit
+        raise long_integer_error(source, key) from None
 
 
 def parse_sets(items) -> list[tuple[str, object]]:
@@ -263,26 +226,63 @@ def parse_sets(items) -> list[tuple[str, object]]:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. agent.alpha=0.5")
         key, value = item.split("=", 1)
-        overrides.append((key.strip(), parse_value(value.strip(), f"--set {key.strip()}")))
+        key = key.strip()
+        overrides.append((key, parse_value(value.strip(), f"--set {key}", key)))
     return overrides
 
 
 def apply_sets(cfg: dict, overrides, progress: Progress | None = None) -> dict:
-    """``cfg`` with each ``(section.key, value)`` of --set applied; a
-    ``sweep.<key>`` sets the sweep. A key the sweep varies is refused (the
-    sweep's values would silently win). ``progress`` as :func:`load`'s."""
+    """``cfg`` with every ``(section.key, value)`` of --set applied, then
+    checked once as a whole, so their order never matters (a key given
+    twice keeps its last value); a ``sweep.<key>`` sets the sweep (one of
+    grid, settings or random replaces its mode). A key the resulting sweep
+    varies is refused (the sweep's values would silently win). ``progress``
+    as :func:`load`'s.
+
+    Raises:
+      ConfigError: an unknown key or a bad value, naming its ``--set``;
+        then the first check the changed config fails, naming every key
+        set (``--set robot.lengths, env.goal_r_high: ...``).
+    """
+    overrides = list(overrides)
+    if not overrides:
+        return cfg
+    raw: dict = _sections(cfg)
+    sweep = grids.raw_sweep(cfg["sweep"]) if "sweep" in cfg else None
+    set_keys, sweep_keys = [], []
     for key, value in overrides:
+        source = f"--set {key}"
         if key.startswith("sweep."):
-            cfg = set_sweep_value(cfg, key.split(".", 1)[1], value, source=f"--set {key}", progress=progress)
+            name = key.split(".", 1)[1]
+            sweep = dict(sweep or {})
+            if name in grids.MODE_KEYS:
+                for k in grids.MODE_KEYS + ("samples", "sample_seed"):
+                    sweep.pop(k, None)
+            sweep[name] = value
+            sweep_keys.append(key)
             continue
-        new = set_value(cfg, key, value, source=f"--set {key}", progress=progress)  # a bad value is named first
-        if key in grids.swept_keys(cfg.get("sweep")):
+        field = field_of(key, source)
+        section, name = key.split(".")
+        raw[section][name] = coerce(field, value, f"{source}: {key}")  # a bad value is named first
+        set_keys.append(key)
+    # validate's steps, with the refusal of a swept key before the settings' check.
+    source = f"--set {', '.join(dict.fromkeys(k for k, _ in overrides))}"
+    out = coerce_sections(raw, source)
+    check_consistency(out, source)
+    if sweep is None:
+        return out
+    # A sweep no --set changed was validated with cfg.
+    out["sweep"] = (
+        grids.validate_sweep(sweep, f"--set {', '.join(dict.fromkeys(sweep_keys))}") if sweep_keys else cfg["sweep"]
+    )
+    for key in set_keys:
+        if key in grids.swept_keys(out["sweep"]):
             raise ConfigError(
                 f"--set {key}: {cfg['experiment']['name']}'s sweep varies {key}; "
                 f"change its values in [sweep] instead (or --set sweep.grid=...)"
             )
-        cfg = new
-    return cfg
+    check_settings(out, source, progress)
+    return out
 
 
 def dumps(cfg: dict) -> str:

@@ -22,7 +22,7 @@ from typing import Any
 
 from dmarl_jax.agents import architectures, learners, params as agent_params
 from dmarl_jax.agents.base import TIE_BREAKS
-from dmarl_jax.core import convergence, env as env_mod, observations, rewards, robots
+from dmarl_jax.core import convergence, env as env_mod, observations, rewards, robots, spaces
 from dmarl_jax.core.registry import Param
 
 
@@ -139,8 +139,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "angle_tolerance": _f(
             "float",
             0.2,
-            "pose goals: reached also needs the rotation angle between tool and goal frames <= this (rad)",
-            rng=_rng(0, math.pi),
+            "pose goals: reached also needs the rotation angle between tool and goal frames <= this (rad; "
+            "0 would ask for an exact rotation, which float32 kinematics almost never give)",
+            rng=_rng(0, math.pi, lo_open=True),
         ),
         "angle_scale": _f(
             "float",
@@ -178,6 +179,15 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "actions": {
         "increments": _f("floats", [-2.0, -1.0, 0.0, 1.0, 2.0], "action multipliers (count is static)", static=True),
         "step": _f("floats", 0.01, "increment unit, one number or one per joint", rng=POS),
+        "space": _f(
+            "str",
+            "multidiscrete",
+            "the env's action: multidiscrete, one increment per joint (the tabular learners', the PPO "
+            "baseline's); discrete, one of the A**J joint actions, joint 0 the least significant digit in "
+            "base A (single-agent code through dmarl_jax.make; at most 2**20)",
+            static=True,
+            choices=spaces.ACTION_SPACES,
+        ),
     },
     "reward": {
         "kind": _f(
@@ -248,7 +258,12 @@ SECTIONS = tuple(SCHEMA) + ("sweep",)
 def short(value, limit: int = 60) -> str:
     """repr of a value, cut to ``limit`` characters (a 400-digit integer
     should not fill the terminal)."""
-    text = repr(value)
+    try:
+        text = repr(value)
+    except ValueError:  # an integer past Python's int-to-string digit limit
+        if isinstance(value, int):
+            return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1:,} digits"
+        return f"a {type(value).__name__} holding an integer too long to show"
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

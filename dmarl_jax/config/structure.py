@@ -10,7 +10,7 @@ import numpy as np
 
 from dmarl_jax.config import build
 from dmarl_jax.config.schema import ConfigError, short
-from dmarl_jax.core import rewards, robots
+from dmarl_jax.core import rewards, robots, spaces
 
 # Experiment names become file names in the results folder.
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
@@ -44,6 +44,16 @@ def check_structure(cfg: dict, source: str):
         raise ConfigError(
             f"{source}: observation.joint_bins has {len(bins)} entries; the robot has {J} joints "
             f"(one count for every agent, or one per joint)"
+        )
+    if cfg["actions"]["space"] == "discrete":
+        problem = spaces.discrete_size_problem(len(np.atleast_1d(cfg["actions"]["increments"])), J)
+        if problem:
+            raise ConfigError(f"{source}: actions.space {problem}")
+    increments = cfg["actions"]["increments"]
+    if not any(increments if isinstance(increments, list) else [increments]):
+        raise ConfigError(
+            f"{source}: actions.increments are all 0: no action moves a joint, so no goal away from "
+            f"the start is ever reached; allowed: at least one nonzero increment"
         )
     step = cfg["actions"]["step"]
     if isinstance(step, list) and len(step) != J:
@@ -90,11 +100,6 @@ def check_pose(cfg: dict, source: str):
             raise ConfigError(
                 f"{source}: env.goal 'pose' needs a robot with a 3D orientation: robot.name 'puma560' or 'dh', "
                 f"robot.name is {r['name']!r}"
-            )
-        if cfg["observation"]["kind"] != "indices":
-            raise ConfigError(
-                f"{source}: observation.kind {cfg['observation']['kind']!r} holds no orientation; "
-                f"env.goal 'pose' needs 'indices'"
             )
 
 

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dmarl_jax.core import goals, observations, rewards, rotated
+from dmarl_jax.core import goals, observations, rewards, rotated, spaces
 from dmarl_jax.core.goals import GOAL_MODES, PoseError
 from dmarl_jax.core.kinematics import (
     apply_joint_limits,
@@ -85,7 +85,10 @@ class EnvSpec:
       max_steps: step limit; reaching it truncates the episode.
       observation: ``indices`` ([J] int32 per-agent states, what the
         tabular learners see) or ``continuous`` (the float32 vector of
-        :func:`dmarl_jax.core.observations.continuous`).
+        :func:`dmarl_jax.core.observations.continuous`, towards ``pose``
+        goals :func:`~dmarl_jax.core.observations.pose_continuous`).
+      action_space: ``multidiscrete`` ([J] int32, one increment per joint) or
+        ``discrete`` (one of A**J joint actions: :func:`~dmarl_jax.core.spaces.decode_joint_action`).
       kinematics: ``exact`` (every position from the sin and cos of the
         joint angles) or ``rotated`` (each joint's (cos, sin) carried in
         the state and turned by its action's precomputed increment, limits
@@ -106,6 +109,7 @@ class EnvSpec:
     max_steps: int = 400
     kinematics: str = "exact"
     observation: str = "indices"
+    action_space: str = "multidiscrete"
 
     def __post_init__(self):
         checks = (
@@ -115,6 +119,7 @@ class EnvSpec:
             ("reward_kind", rewards.REWARD_KINDS),
             ("kinematics", KINEMATICS),
             ("observation", observations.KINDS),
+            ("action_space", spaces.ACTION_SPACES),
         )
         for field, allowed in checks:
             if getattr(self, field) not in allowed:
@@ -124,8 +129,7 @@ class EnvSpec:
                 raise ValueError(f"EnvSpec.{field} must be >= 1, got {getattr(self, field)!r}")
         if not 0 <= self.elbow_joint < self.n_joints:
             raise ValueError(f"EnvSpec.elbow_joint must be in [0, {self.n_joints}), got {self.elbow_joint}")
-        if self.goal_mode == "pose" and self.observation == "continuous":
-            raise ValueError("EnvSpec.observation 'continuous' holds no orientation: goal_mode 'pose' needs 'indices'")
+        spaces.check_action_space(self.action_space, self.n_actions, self.n_joints, "EnvSpec.action_space")
 
     @property
     def n_goal_indices(self) -> int:
@@ -162,8 +166,7 @@ class EnvParams(NamedTuple):
       goal_q_low, goal_q_high: [J] joint box sampled by ``joints`` and
         ``pose`` goals.
       goal_r_low, goal_r_high, goal_phi_low, goal_phi_high, goal_z: the
-        ``annulus`` goal distribution.
-      reward: reward parameters.
+        ``annulus`` goal distribution; reward: reward parameters.
       angle_tolerance: ``pose`` goals: success also needs the rotation
         angle between tool and goal frames <= angle_tolerance (rad).
       angle_scale: ``pose`` goals: rho, length per radian, in the distance
@@ -188,13 +191,16 @@ class EnvParams(NamedTuple):
     angle_tolerance: jnp.ndarray = np.float32(0.2)  # type: ignore[assignment]
     angle_scale: jnp.ndarray = np.float32(0.1)  # type: ignore[assignment]
 
+    def replace(self, **changes) -> EnvParams:
+        """New params with ``changes`` (field=value), as gymnax's and flax's ``.replace``."""
+        return self._replace(**changes)
+
 
 class EnvState(NamedTuple):
     """q: [J] joints; goal: [3] a position, or for ``pose`` goals [12] the
     position then the rotation row by row (:mod:`dmarl_jax.core.goals`);
-    t: int32 steps taken in this episode;
-    trig: ``rotated`` kinematics' [J, 2] (cos theta_i, sin theta_i) carried
-    from step to step, or None (computed from q)."""
+    t: int32 steps taken in this episode; trig: ``rotated`` kinematics'
+    [J, 2] (cos, sin) of each joint carried from step to step, or None."""
 
     q: jnp.ndarray
     goal: jnp.ndarray
@@ -249,9 +255,8 @@ class ReachEnv(GymnaxProtocol):
 
     Args:
       spec: the static structure.
-      params: what :attr:`default_params` returns (``reset`` and ``step``
-        use it when given no params); :func:`dmarl_jax.make` sets the
-        config's.
+      params: :attr:`default_params`, which ``reset`` and ``step`` use when
+        given no params (:func:`dmarl_jax.make` sets the config's).
       name: :attr:`name` (the config's name with :func:`dmarl_jax.make`).
     """
 
@@ -322,7 +327,8 @@ class ReachEnv(GymnaxProtocol):
         position's distance and the rotation angle within
         ``angle_tolerance``, the reward reads the combined distance, and
         each agent sees the 729 goal reaching indices of
-        :func:`~dmarl_jax.core.observations.pose_goal_index` (and its bin)."""
+        :func:`~dmarl_jax.core.observations.pose_goal_index` (and its bin),
+        or the continuous observation adds the orientation's 6 features."""
         rot, pos = self._tool(state, params)
         kind, q_elbow = self.spec.reward_kind, state.q[self.spec.elbow_joint]
         if rot is None:
@@ -337,7 +343,7 @@ class ReachEnv(GymnaxProtocol):
             )
         truncated = (state.t >= self.spec.max_steps) & ~reached
         r = rewards.reward(kind, dist, reached, truncated, q_elbow, params.reward)
-        obs = self._observe(state, params, pos, err)
+        obs = self._observe(state, params, rot, pos, err)
         return Evaluation(obs=obs, pos=pos, distance=dist, reward=r, terminated=reached, truncated=truncated, pose=err)
 
     def _tool(self, state: EnvState, params: EnvParams) -> tuple[jnp.ndarray | None, jnp.ndarray]:
@@ -351,18 +357,19 @@ class ReachEnv(GymnaxProtocol):
         d = robot.d + jnp.where(robot.prismatic, state.q, 0.0)
         return pose_from_trig(robot, ct, st, d) if pose else (None, position_from_trig(robot, ct, st, d))
 
-    def _observe(self, state: EnvState, params: EnvParams, pos: jnp.ndarray, err: PoseError | None) -> jnp.ndarray:
-        """Each agent's observation of ``state`` (tool at ``pos``; ``err``
-        its :class:`~dmarl_jax.core.goals.PoseError` towards a ``pose``
-        goal, else None)."""
+    def _observe(self, state: EnvState, params: EnvParams, rot, pos: jnp.ndarray, err: PoseError | None) -> jnp.ndarray:
+        """The observation of ``state`` (tool at rot, pos; rot and its PoseError err None but towards pose goals)."""
         robot, spec = params.robot, self.spec
+        if spec.observation == "continuous":
+            if rot is None:
+                return observations.continuous(robot, state.q, pos, state.goal)
+            r_e = goals.relative_rotation(rot, goals.goal_rotation(state.goal))
+            return observations.pose_continuous(robot, state.q, pos, goals.goal_position(state.goal), r_e)
         if err is not None:
             g = observations.pose_goal_index(
                 pos, goals.goal_position(state.goal), err.rotation, params.dead_zone, params.angle_scale
             )
             return observations.states(robot, state.q, g, spec.n_bins, spec.angle_mode)
-        if spec.observation == "continuous":
-            return observations.continuous(robot, state.q, pos, state.goal)
         return observations.observe(robot, state.q, pos, state.goal, params.dead_zone, spec.n_bins, spec.angle_mode)
 
     def autostep(
@@ -389,11 +396,5 @@ class ReachEnv(GymnaxProtocol):
         started = self.start(goal, params, state, tables)
         new = jax.tree.map(lambda a, b: jnp.where(reset, a, b), started, stepped)
         ev = self.evaluate(new, params)
-        return (
-            ev.obs,
-            new,
-            jnp.where(reset, 0.0, ev.reward),
-            ev.terminated & ~reset,
-            ev.truncated & ~reset,
-            info_of(ev),
-        )
+        reward = jnp.where(reset, 0.0, ev.reward)
+        return ev.obs, new, reward, ev.terminated & ~reset, ev.truncated & ~reset, info_of(ev)

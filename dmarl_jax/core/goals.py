@@ -74,6 +74,12 @@ def goal_rotation(goal: jnp.ndarray) -> jnp.ndarray:
     return goal[POSITION_SIZE:POSE_SIZE].reshape(3, 3)
 
 
+def relative_rotation(rot_tool: jnp.ndarray, rot_goal: jnp.ndarray) -> jnp.ndarray:
+    """[3, 3] R_e = R_tool^T R_goal: the goal frame in the tool frame (its
+    columns are the goal's axes in tool coordinates)."""
+    return rot_tool.T @ rot_goal
+
+
 def orientation_error(rot_tool: jnp.ndarray, rot_goal: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     r"""The rotation that turns the tool frame into the goal frame, in the
     tool frame.
@@ -94,7 +100,7 @@ def orientation_error(rot_tool: jnp.ndarray, rot_goal: jnp.ndarray) -> tuple[jnp
       tool frame; 0 where the angle is 0, and at exactly pi, where the sign
       of the axis is undefined).
     """
-    re = rot_tool.T @ rot_goal
+    re = relative_rotation(rot_tool, rot_goal)
     v = 0.5 * jnp.stack([re[2, 1] - re[1, 2], re[0, 2] - re[2, 0], re[1, 0] - re[0, 1]])
     s = jnp.sqrt(jnp.sum(jnp.square(v)))
     c = 0.5 * (re[0, 0] + re[1, 1] + re[2, 2] - 1.0)

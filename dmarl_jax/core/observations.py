@@ -134,9 +134,16 @@ def reach_scale(robot: Robot) -> jnp.ndarray:
     return jnp.maximum(reach, 1e-6)
 
 
-def n_features(n_joints: int) -> int:
-    """Length of :func:`continuous`'s vector: 2 per joint and 3 x 3."""
-    return 2 * n_joints + 9
+#: Entries the ``continuous`` observation adds towards ``pose`` goals: the
+#: goal frame's x and y axes in the tool frame (:func:`pose_continuous`).
+N_ORIENTATION_FEATURES = 6
+
+
+def n_features(n_joints: int, goal_mode: str = "joints") -> int:
+    """Length of the continuous vector: 2 per joint and 3 x 3
+    (:func:`continuous`), and 6 more towards ``pose`` goals
+    (:func:`pose_continuous`)."""
+    return 2 * n_joints + 9 + (N_ORIENTATION_FEATURES if goal_mode == "pose" else 0)
 
 
 def continuous(robot: Robot, q, pos, goal) -> jnp.ndarray:
@@ -159,7 +166,29 @@ def continuous(robot: Robot, q, pos, goal) -> jnp.ndarray:
     return jnp.concatenate([joints, tool, target, target - tool], axis=-1).astype(jnp.float32)
 
 
-def continuous_bounds(n_joints: int) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """(low, high), float32 [2 J + 9] each, of :func:`continuous`."""
-    high = jnp.concatenate([jnp.ones(2 * n_joints + 6), jnp.full(3, 2.0)]).astype(jnp.float32)
+def orientation_features(r_e: jnp.ndarray) -> jnp.ndarray:
+    """[6] the first two columns of R_e = R_tool^T R_goal (the goal frame's
+    x axis, then its y axis, in the tool frame), clipped to [-1, 1].
+
+    Two columns fix the rotation (the third is their cross product) and
+    are continuous in it everywhere, where a rotation vector's axis flips
+    at an angle of pi; all six are (1, 0, 0, 0, 1, 0) at the goal's
+    orientation."""
+    return jnp.clip(jnp.concatenate([r_e[:, 0], r_e[:, 1]]), -1.0, 1.0)
+
+
+def pose_continuous(robot: Robot, q, pos, goal_pos, r_e) -> jnp.ndarray:
+    """The observation for function approximators towards a ``pose`` goal,
+    float32 [2 J + 15]: :func:`continuous`'s [2 J + 9] of the goal's
+    position ``goal_pos`` [3], then the :func:`orientation_features` [6] of
+    R_e [3, 3] (:func:`dmarl_jax.core.goals.relative_rotation`)."""
+    return jnp.concatenate([continuous(robot, q, pos, goal_pos), orientation_features(r_e).astype(jnp.float32)])
+
+
+def continuous_bounds(n_joints: int, goal_mode: str = "joints") -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(low, high), float32 [:func:`n_features`] each, of :func:`continuous`
+    (or :func:`pose_continuous` where ``goal_mode`` is ``pose``): 1, but 2
+    for goal - tool."""
+    ones = jnp.ones(N_ORIENTATION_FEATURES if goal_mode == "pose" else 0)
+    high = jnp.concatenate([jnp.ones(2 * n_joints + 6), jnp.full(3, 2.0), ones]).astype(jnp.float32)
     return -high, high

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dmarl_jax.core import observations, spaces
 
@@ -27,6 +28,54 @@ def info_of(ev: Any) -> dict:
     if ev.pose is not None:
         info.update(position_distance=ev.pose.position, angle=ev.pose.angle)
     return info
+
+
+def checked_action(action, shape: tuple[int, ...], n_choices: int):
+    """``action`` checked for :meth:`GymnaxProtocol.step_env`: its
+    ``shape`` (``(n_joints,)``, one choice per joint, or ``()`` for a
+    ``discrete`` joint action) and an integer dtype whenever it is traced
+    (so under ``jax.jit`` and ``jax.vmap`` too, adding nothing to the
+    compiled program), and every choice in 0 .. n_choices - 1 where its
+    values are concrete (a call outside any trace). Under a trace the
+    values are not known: an out-of-range choice there indexes the
+    increments as JAX indexes any array (a negative one from the end, the
+    rest clamped), unchecked. A list, tuple or Python number comes back as
+    a NumPy array, anything else as given.
+
+    Raises:
+      ValueError: one line naming the action's shape, dtype or choices and
+        what is allowed.
+    """
+    if isinstance(action, (list, tuple, int, float, bool)):
+        action = np.asarray(action)
+    what = f"one choice in 0 .. {n_choices - 1} per joint" if shape else f"one joint action in 0 .. {n_choices - 1}"
+    got = tuple(np.shape(action))
+    if got != tuple(shape):
+        raise ValueError(
+            f"action has shape {got}; allowed: shape {tuple(shape)}, {what} (jax.vmap the step over a batch of arms)"
+        )
+    dtype = np.dtype(action.dtype if hasattr(action, "dtype") else np.result_type(action))
+    if dtype == np.bool_ or not np.issubdtype(dtype, np.integer):
+        raise ValueError(f"action has dtype {dtype}; allowed: integers (int32), {what}")
+    if _is_concrete(action):
+        values = np.asarray(action)
+        bad = np.atleast_1d((values < 0) | (values >= n_choices))
+        if bad.any():
+            where = f" at joint {int(np.flatnonzero(bad)[0])}" if shape else ""
+            raise ValueError(
+                f"action {values.tolist()} has choice {np.atleast_1d(values)[bad][0]}{where}; "
+                f"allowed: integers in 0 .. {n_choices - 1}"
+            )
+    return action
+
+
+def _is_concrete(x) -> bool:
+    """Whether ``x``'s values can be read on the host now (outside a trace)."""
+    if isinstance(x, jax.core.Tracer):
+        return False
+    if isinstance(x, jax.Array):
+        return x.is_fully_addressable
+    return isinstance(x, (np.ndarray, np.generic))
 
 
 class GymnaxProtocol:
@@ -71,22 +120,39 @@ class GymnaxProtocol:
 
     @property
     def num_actions(self) -> int:
-        """Choices of each joint's agent (the action is one per joint:
-        :meth:`action_space`)."""
-        return self.spec.n_actions
+        """Choices of each entry of the action (:meth:`action_space`): each
+        joint's agent's A, or with the ``discrete`` action space the A**J
+        joint actions."""
+        A, J = self.spec.n_actions, self.spec.n_joints
+        return A**J if self.spec.action_space == "discrete" else A
 
-    def action_space(self, params: Any = None) -> spaces.MultiDiscrete:
-        """[J] int32, one increment index in 0 .. n_actions - 1 per joint."""
+    def action_space(self, params: Any = None):
+        """``multidiscrete``: MultiDiscrete, [J] int32, one increment index in
+        0 .. n_actions - 1 per joint; ``discrete``: Discrete(n_actions**J)
+        (gymnax's where gymnax is installed), one joint action
+        (:meth:`joint_actions`)."""
+        if self.spec.action_space == "discrete":
+            return spaces.discrete(self.num_actions)
         return spaces.MultiDiscrete([self.spec.n_actions] * self.spec.n_joints)
+
+    def joint_actions(self, action: jnp.ndarray) -> jnp.ndarray:
+        """[J] int32 per-joint increment indices of an action of
+        :meth:`action_space`: itself, or a ``discrete`` joint action decoded
+        with joint 0 the least significant digit in base n_actions
+        (:func:`~dmarl_jax.core.spaces.decode_joint_action`)."""
+        if self.spec.action_space == "discrete":
+            return spaces.decode_joint_action(action, self.spec.n_actions, self.spec.n_joints)
+        return action
 
     def observation_space(self, params: Any = None):
         """``indices``: MultiDiscrete, [J] states in 0 .. n_states - 1;
-        ``continuous``: a Box, float32 [2 J + 9] (gymnax's Box where gymnax is
-        installed; see :mod:`dmarl_jax.core.spaces`)."""
-        J = self.spec.n_joints
+        ``continuous``: a Box, float32 [2 J + 9], or [2 J + 15] towards
+        ``pose`` goals (gymnax's Box where gymnax is installed; see
+        :mod:`dmarl_jax.core.spaces`)."""
+        J, mode = self.spec.n_joints, self.spec.goal_mode
         if self.spec.observation == "continuous":
-            low, high = observations.continuous_bounds(J)
-            return spaces.box(low, high, (observations.n_features(J),), jnp.float32)
+            low, high = observations.continuous_bounds(J, mode)
+            return spaces.box(low, high, (observations.n_features(J, mode),), jnp.float32)
         return spaces.MultiDiscrete([self.spec.n_states] * J)
 
     def reset_env(self, key, params: Any, state: Any = None, tables: Any = None):
@@ -103,8 +169,11 @@ class GymnaxProtocol:
         return self.reset_env(key, self.default_params if params is None else params, state, tables)
 
     def step_env(self, key, state: Any, action: jnp.ndarray, params: Any, tables: Any = None):
-        """One step with one action per joint ([J] int32 indices into
-        ``params.increments``), without a reset.
+        """One step with an action of :meth:`action_space` (one per joint,
+        [J] int32 indices into ``params.increments``, or a ``discrete`` joint
+        action: :meth:`joint_actions`), without a reset. The action's shape
+        and dtype are checked when traced, its values where concrete
+        (:func:`checked_action`).
 
         Returns:
           (obs, state, reward, terminated, info): info has the end-effector
@@ -113,7 +182,9 @@ class GymnaxProtocol:
           dynamics are deterministic).
         """
         del key
-        new = self.advance(state, action, params, tables)
+        discrete = self.spec.action_space == "discrete"
+        action = checked_action(action, () if discrete else (self.spec.n_joints,), self.num_actions)
+        new = self.advance(state, self.joint_actions(action), params, tables)
         ev = self.evaluate(new, params)
         return ev.obs, new, ev.reward, ev.terminated, {**info_of(ev), "truncated": ev.truncated}
 

@@ -7,6 +7,13 @@ installed (its wrappers test ``isinstance`` on them; it is imported on the
 first call, never by ``import dmarl_jax``), and the same-named classes here
 otherwise. gymnax has no space for one choice per joint: :class:`MultiDiscrete`
 is this module's either way, with gymnasium's attribute name ``nvec``.
+
+The arm's action is one choice per joint (``[actions] space =
+"multidiscrete"``), or one index among the A**J joint actions
+(``"discrete"``, for single-agent code): :func:`decode_joint_action` turns
+it into the joints' choices, joint j's being digit j of the index in base A
+(joint 0 the least significant digit, as the centralized architecture's
+joint action), and :func:`encode_joint_action` back.
 """
 
 from __future__ import annotations
@@ -16,6 +23,50 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+#: The env's action spaces: one choice per joint, or one among the joint actions.
+ACTION_SPACES = ("multidiscrete", "discrete")
+#: The most joint actions A**J a ``discrete`` action space enumerates.
+MAX_DISCRETE_ACTIONS = 2**20
+
+
+def discrete_size_problem(n_actions: int, n_joints: int) -> str | None:
+    """Why a ``discrete`` action space of ``n_actions`` choices for each of
+    ``n_joints`` joints is refused (A**J above
+    :data:`MAX_DISCRETE_ACTIONS`), or None where it is not."""
+    size = int(n_actions) ** int(n_joints)
+    if size <= MAX_DISCRETE_ACTIONS:
+        return None
+    return (
+        f"'discrete' enumerates {n_actions}**{n_joints} = {size:,} joint actions; allowed: at most "
+        f"2**20 = {MAX_DISCRETE_ACTIONS:,} (fewer actions.increments, or 'multidiscrete')"
+    )
+
+
+def check_action_space(space: str, n_actions: int, n_joints: int, name: str):
+    """Raises ValueError, naming ``name``, where ``space`` is ``discrete``
+    and :func:`discrete_size_problem` refuses its size."""
+    problem = discrete_size_problem(n_actions, n_joints) if space == "discrete" else None
+    if problem:
+        raise ValueError(f"{name} {problem}")
+
+
+def decode_joint_action(index, n_actions: int, n_joints: int) -> jax.Array:
+    """[...] joint action indices in 0 .. A**J - 1 -> [..., J] int32 per-joint
+    choices: joint j's is digit j of the index in base A, (index // A**j) % A
+    (joint 0 the least significant digit)."""
+    index = jnp.asarray(index, jnp.int32)[..., None]
+    powers = jnp.asarray([n_actions**j for j in range(n_joints)], jnp.int32)
+    powers = powers.reshape((1,) * (index.ndim - 1) + (n_joints,))
+    return (index // powers) % jnp.int32(n_actions)
+
+
+def encode_joint_action(actions, n_actions: int) -> jax.Array:
+    """[..., J] per-joint choices -> [...] int32 joint action index
+    sum_j a_j A**j (the inverse of :func:`decode_joint_action`)."""
+    a = jnp.asarray(actions, jnp.int32)
+    powers = jnp.asarray([n_actions**j for j in range(a.shape[-1])], jnp.int32)
+    return jnp.sum(a * powers.reshape((1,) * (a.ndim - 1) + powers.shape), axis=-1)
 
 
 class Discrete:

@@ -12,6 +12,7 @@ import math
 import jax
 import numpy as np
 
+from dmarl_jax.config import grids
 from dmarl_jax.engine import sharding
 from dmarl_jax.train.run import make_init
 from dmarl_jax.train.spec import Params, TrainSpec
@@ -201,6 +202,29 @@ def check_time(runs: int, worst_steps: int, n_dev: int, limit_h: float, force: b
             f"--force runs anyway)"
         )
     return worst_h
+
+
+def worst_run_steps(cfg: dict, shard: tuple | None = None) -> tuple[int, int]:
+    """(runs, worst-case run-steps) of a config's sweep, or of shard ``(k,
+    n)`` of it (every n-th setting from the k-th), from the sweep's values
+    alone, before any setting's config is built: of the keys a run's steps
+    depend on, only ``env.max_steps`` can vary between settings
+    ([experiment] keys are never swept)."""
+    R, K = cfg["experiment"]["restarts"], cfg["experiment"]["episodes"]
+    n = grids.count(cfg)
+    index = np.arange(n) if shard is None else np.arange(shard[0], n, shard[1])
+    sweep = cfg.get("sweep") or {}
+    key, T = "env.max_steps", cfg["env"]["max_steps"]
+    if sweep.get("mode") == "grid" and key in sweep["grid"]:
+        keys, axes = list(sweep["grid"]), list(sweep["grid"].values())
+        j = keys.index(key)  # grids.expand's order: the last key varies fastest
+        stride = math.prod(len(v) for v in axes[j + 1 :])
+        steps = int(np.asarray(axes[j], np.int64)[(index // stride) % len(axes[j])].sum())
+    elif sweep.get("mode") == "settings":
+        steps = int(np.asarray([s.get(key, T) for s in sweep["settings"]], np.int64)[index].sum())
+    else:
+        steps = len(index) * T
+    return len(index) * R, R * K * steps
 
 
 def check_host(runs: int, host_bytes: int, host_free: float, force: bool = False) -> None:

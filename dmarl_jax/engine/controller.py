@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import os
 import tomllib
 import zipfile
 from pathlib import Path
@@ -20,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import files, sharding
+from dmarl_jax.engine import owned, sharding
 from dmarl_jax.engine.budget import (
     CARRY_COPIES,
     DEFAULT_MAX_HOURS,
@@ -70,18 +69,14 @@ class Controller:
         (numbers and strings only, so loading needs no pickle). The file is
         written atomically (a temporary file in the same folder, renamed
         over the target; removed if anything fails), and an existing file
-        is replaced only if it is a controller file itself.
+        is replaced only if the library wrote it there
+        (:func:`dmarl_jax.engine.owned.write_file`).
 
         Raises:
-          ControllerFileError: ``path`` holds a file that is not a controller.
+          ControllerFileError: ``path`` holds a file the library did not write.
           OSError: it cannot be written (the old file, if any, is left as it was).
         """
         path = Path(path)
-        if os.path.lexists(path) and not is_controller_file(path):
-            raise ControllerFileError(
-                f"{path} exists and is not a dmarl_jax controller file; it is left as "
-                f"it is (remove it or choose another name)"
-            )
         info = {f"info.{k}": np.asarray(v) for k, v in self.info.items()}
         buf = io.BytesIO()
         # numpy's stub gives savez_compressed a keyword allow_pickle: bool beside **kwds, and mypy matches
@@ -94,8 +89,10 @@ class Controller:
             **info,  # type: ignore[arg-type]
         )
         path.parent.mkdir(parents=True, exist_ok=True)
-        files.atomic_write_bytes(path, buf.getvalue())
-        return path
+        try:
+            return owned.write_file(path, buf.getvalue())
+        except owned.NotOwnedError as err:
+            raise ControllerFileError(str(err)) from None
 
     @classmethod
     def load(cls, path) -> Controller:

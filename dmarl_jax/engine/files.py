@@ -37,9 +37,18 @@ def atomic_write_bytes(path: Path, data: bytes) -> str:
       The sha256 of ``data`` (hex).
     Raises:
       OSError: the write failed (no space, no permission, the folder gone);
-        the old file, if any, is left as it was.
+        its ``filename`` is ``path`` (not the temporary file, not the
+        folder); the old file, if any, is left as it was.
     """
     path = Path(path)
+    try:
+        _write(path, data)
+    except OSError as err:
+        raise OSError(err.errno, err.strerror or str(err), str(path)) from err
+    return sha256_hex(data)
+
+
+def _write(path: Path, data: bytes) -> None:
     # The folder itself, not its parents: a results folder removed while a
     # sweep runs is an error, not something to create again.
     path.parent.mkdir(exist_ok=True)
@@ -60,7 +69,6 @@ def atomic_write_bytes(path: Path, data: bytes) -> str:
             os.unlink(tmp)
         raise
     _fsync_folder(path.parent)
-    return sha256_hex(data)
 
 
 def _fsync_folder(folder: Path) -> None:
@@ -149,8 +157,9 @@ def json_text(value: dict) -> str:
 
 
 class FolderLock:
-    """An exclusive advisory lock on a results folder (``<folder>/.lock``),
-    so two sweeps never write one folder. The kernel drops it when the
+    """An exclusive advisory lock on a folder the library writes
+    (``<folder>/.lock``), so two of its commands never write one folder at
+    once (:mod:`dmarl_jax.engine.owned`). The kernel drops it when the
     process dies, so a killed sweep leaves no stale lock."""
 
     def __init__(self, folder):
@@ -165,7 +174,10 @@ class FolderLock:
         except OSError as err:
             f.close()
             if err.errno in (errno.EAGAIN, errno.EACCES):
-                raise RuntimeError(f"another sweep is writing {self.path.parent}") from None
+                raise RuntimeError(
+                    f"{self.path.parent}: another dmarl_jax command is writing this folder; wait for it to "
+                    f"finish or choose another folder"
+                ) from None
             raise
         self._f = f
 

@@ -1,5 +1,5 @@
 """A results folder before and between runs: which folders a sweep may write
-(only new, empty or its own), the manifest that makes it resumable and the
+(only new, empty or its own, :mod:`dmarl_jax.engine.owned`), the manifest that makes it resumable and the
 saved configs it is rebuilt from (the checks a resume must pass:
 :mod:`dmarl_jax.engine.resume`), and reading a finished folder back
 (merging the folders of a sweep split into shards:
@@ -19,18 +19,17 @@ from typing import overload
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
-from dmarl_jax.engine import files, paths, store
+from dmarl_jax.engine import files, owned, paths, store
 from dmarl_jax.engine.execute import ExperimentResult, code_fingerprint
 from dmarl_jax.engine.plan import Plan
 from dmarl_jax.engine.settings import shard_of
 
 MANIFEST_VERSION = 2
 #: The first line of every config the library saves in a results folder:
-#: how it knows the file is its own, and the experiments' order.
+#: the experiments' order (which files are its own, the ledger says,
+#: :mod:`dmarl_jax.engine.owned`).
 CONFIG_HEADER = "# dmarl_jax results folder: experiment {i} of {n}, {name}, as run; --resume reads this file\n"
 _HEADER = re.compile(r"# dmarl_jax results folder: experiment (\d+) of (\d+), ")
-#: The files a sweep killed before writing its manifest leaves behind.
-_LOCK = ".lock"
 
 
 class FolderError(ValueError):
@@ -123,8 +122,10 @@ def config_file_text(i: int, n: int, name: str, text: str) -> str:
 
 
 def own_config(path: Path) -> tuple[int, int, str] | None:
-    """(i, n, TOML text) of a config the library saved, None for any other
-    file (or one it cannot read)."""
+    """(i, n, TOML text) of a file under :data:`CONFIG_HEADER`, None for any
+    other file (or one it cannot read). The header says which experiment a
+    saved config is; whether the library may replace the file is the
+    ledger's to say (:mod:`dmarl_jax.engine.owned`), never the header's."""
     try:
         with open(path, "rb") as f:
             first = f.readline(300).decode()
@@ -135,61 +136,84 @@ def own_config(path: Path) -> tuple[int, int, str] | None:
     return (int(m.group(1)), int(m.group(2)), rest) if m else None
 
 
-def _own_before_manifest(path: Path) -> bool:
-    """A file a sweep killed before its manifest leaves: its empty lock, a
-    temporary file, a config it saved."""
-    if files.is_temporary(path.name):
-        return True
-    if path.name == _LOCK:
-        return path.is_file() and path.stat().st_size == 0
-    return path.suffix == ".toml" and path.is_file() and own_config(path) is not None
+#: The files of a results folder besides its configs.
+LAYOUT = ("manifest.json", "meta.json", "summary.csv", "results.npz")
 
 
-def check_new(out: Path) -> None:
-    """Refuses an ``--out`` that is not new, empty, or a folder of a sweep
-    killed before its manifest (only files the library wrote), so that no
-    file of the user's is ever overwritten.
+def check_new(out: Path, names=()) -> None:
+    """Refuses an ``--out`` that a new sweep may not write
+    (:func:`dmarl_jax.engine.owned.check_folder`: not new, not empty, not
+    a folder the library wrote), that holds a sweep already, or where one
+    of ``names`` (the configs to save) or of :data:`LAYOUT` is a file the
+    library did not write: no file of the user's is ever overwritten.
 
     Raises:
       FolderError: naming what to do instead.
     """
     try:
-        paths.check_folder(out, "--out")
-    except paths.PathError as err:
+        owned.check_folder(out, "--out")
+        if out.is_dir() and (out / "manifest.json").exists():
+            raise FolderError(
+                f"--out {out} holds a sweep: continue it with --resume {out}, or choose a new or empty folder"
+            )
+        owned.check_file_names(out, [*names, *LAYOUT], "--out")
+    except (paths.PathError, owned.NotOwnedError) as err:
         raise FolderError(str(err)) from None
-    if not out.exists():
-        return
-    entries = sorted(out.iterdir())
-    if any(f.name == "manifest.json" for f in entries):
-        raise FolderError(
-            f"--out {out} holds a sweep: continue it with --resume {out}, or choose a new or empty folder"
-        )
-    foreign = [f.name for f in entries if not _own_before_manifest(f)]
-    if foreign:
-        raise FolderError(
-            f"--out {out} holds files that dmarl_jax did not write ({foreign[0]!r}"
-            f"{f' and {len(foreign) - 1} more' if len(foreign) > 1 else ''}); it writes only into "
-            f"a new or empty folder: choose another --out"
-        )
 
 
 def write_configs(out: Path, names: list[str], texts: list[str]) -> None:
-    """Saves each experiment's config in ``out``, under its header."""
-    for i, (name, text) in enumerate(zip(names, texts)):
-        files.atomic_write_text(out / f"{name}.toml", config_file_text(i + 1, len(names), name, text))
+    """Saves each experiment's config in ``out``, under its header, each
+    recorded in the folder's ledger."""
+    try:
+        with owned.writing(out) as owner:
+            owner.check([f"{name}.toml" for name in names], "--out")
+            for i, (name, text) in enumerate(zip(names, texts)):
+                owner.write_text(f"{name}.toml", config_file_text(i + 1, len(names), name, text))
+    except owned.NotOwnedError as err:
+        raise FolderError(str(err)) from None
 
 
-def lock(out: Path) -> files.FolderLock:
-    """The lock of ``out``, held by this process until released.
+def adopt_plots(out: Path) -> None:
+    """The figures that a results folder's sealed meta.json lists
+    (``plots``) recorded as the library's in ``out/plots``, where that
+    folder has no ledger yet (a folder written before the library kept
+    one). Files meta.json does not list stay the user's."""
+    plots = out / "plots"
+    if not plots.is_dir() or (plots / owned.LEDGER).exists():
+        return
+    try:
+        meta = store.read_json(out / "meta.json") or {}
+    except (store.CorruptResultsError, OSError):
+        return
+    listed = meta.get("plots")
+    if not isinstance(listed, list):
+        return
+    names = [Path(p).name for p in listed if isinstance(p, str) and Path(p).parent == Path("plots")]
+    if names:
+        with owned.writing(plots) as owner:
+            owner.adopt(names)
+
+
+def lock(out: Path) -> owned.Owner:
+    """This process's hold on ``out`` (its lock), until released; the
+    figures of a folder written before the library kept a ledger are
+    adopted (:func:`adopt_plots`).
 
     Raises:
-      FolderError: another sweep holds it.
+      FolderError: another command of the library holds it.
     """
-    held = files.FolderLock(out)
     try:
-        held.acquire()
-    except RuntimeError as err:
+        held = owned.hold(out)
+    except (owned.NotOwnedError, paths.PathError) as err:
         raise FolderError(str(err)) from None
+    try:
+        adopt_plots(out)
+    except owned.NotOwnedError as err:
+        held.release()
+        raise FolderError(str(err)) from None
+    except BaseException:
+        held.release()
+        raise
     return held
 
 
@@ -209,7 +233,7 @@ def read_manifest(out: Path) -> dict:
     except store.CorruptResultsError as err:
         raise DamagedManifestError(str(err)) from None
     if m is None:
-        if out.is_dir() and all(_own_before_manifest(f) for f in out.iterdir()):
+        if out.is_dir() and _only_library_files(out):
             raise FolderError(
                 f"--resume {out}: the sweep there was stopped before it planned anything; start "
                 f"it again with --out {out}"
@@ -233,6 +257,17 @@ def read_manifest(out: Path) -> dict:
     ):
         raise DamagedManifestError(f"{out / 'manifest.json'} lacks entries the library writes")
     return m
+
+
+def _only_library_files(out: Path) -> bool:
+    """Every file of ``out`` is the library's: its lock, temporaries and
+    ledger, and files the ledger records as they are."""
+    try:
+        owned.check_folder(out)
+        owned.check_file_names(out, [f.name for f in out.iterdir()])
+    except (owned.NotOwnedError, paths.PathError):
+        return False
+    return True
 
 
 # -- reading finished folders ---------------------------------------------------

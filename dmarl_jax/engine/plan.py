@@ -247,6 +247,10 @@ def plan(cfgs: list[dict], options: PlanOptions | None = None, **fields) -> Plan
     devices = jax.devices()
     dev = _Devices(n=o.n_devices or len(devices), first=devices[0], platform=devices[0].platform)
     host_free = sharding.host_memory_bytes()
+    if not o.force:
+        # From the sweeps' values alone: a sweep too long for the limit is refused before any setting is built.
+        quick = [budget.worst_run_steps(cfg, o.shard) for cfg in cfgs]
+        budget.check_time(sum(r for r, _ in quick), sum(s for _, s in quick), dev.n, _limit_hours(cfgs, o))
     planned = [_plan_experiment(cfg, o, dev) for cfg in cfgs]
     experiments = [e for e, _ in planned]
     estimate = _estimate(cfgs, experiments, [c for _, costs in planned for c in costs], o, dev, host_free)
@@ -337,6 +341,14 @@ def _trace_episodes(cfg: dict, asked: tuple | None) -> tuple:
     return traces(cfg) if asked is None else tuple(t for t in asked if t < K)
 
 
+def _limit_hours(cfgs: list[dict], o: PlanOptions) -> float:
+    """The worst-case hours a plan may take: ``o.max_hours``, else the
+    smallest ``sweep.max_hours`` of the configs, else the default."""
+    if o.max_hours is not None:
+        return o.max_hours
+    return min((c.get("sweep") or {}).get("max_hours", budget.DEFAULT_MAX_HOURS) for c in cfgs)
+
+
 def _estimate(
     cfgs: list[dict],
     experiments: list[ExperimentPlan],
@@ -356,10 +368,7 @@ def _estimate(
     worst_steps = sum(g.runs * g.spec.episodes * g.spec.env.max_steps for g in groups)
     host_bytes = sum(g.runs * c["output"] for g, c in zip(groups, costs))
     runs = sum(g.runs for g in groups)
-    limit_h = o.max_hours
-    if limit_h is None:
-        limit_h = min((c.get("sweep") or {}).get("max_hours", budget.DEFAULT_MAX_HOURS) for c in cfgs)
-    worst_h = budget.check_time(runs, worst_steps, dev.n, limit_h, o.force)
+    worst_h = budget.check_time(runs, worst_steps, dev.n, _limit_hours(cfgs, o), o.force)
     budget.check_host(runs, host_bytes, host_free, o.force)
     chunk_device = max([0] + [c["chunk_device"] for c in costs])
     return {

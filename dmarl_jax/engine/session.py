@@ -116,6 +116,11 @@ def load_configs(paths, sets, log: Callable = lambda *a: None) -> list[tuple[dic
     return out
 
 
+def config_names(loaded: list) -> list[str]:
+    """The file names the configs of ``loaded`` are saved under."""
+    return [f"{c['experiment']['name']}.toml" for c, _ in loaded]
+
+
 def prepare(
     opts: Options, n_devices_here: int, platform: str, writer: bool = True, log: Callable = lambda *a: None
 ) -> Prepared | MergeRepair:
@@ -165,7 +170,7 @@ def prepare(
     paths = list(opts.configs) or paths or [str(C.shipped_path(n)) for n in DEFAULT_CONFIGS]
     loaded = load_configs(paths, opts.sets, log)
     if not opts.resume and writer:
-        folder.check_new(out)
+        folder.check_new(out, config_names(loaded))
     chunk_runs_of = resume.stored_chunk_runs(manifest) if manifest else recorded.get("chunk_runs")
     p = plan_mod.plan(
         [c for c, _ in loaded],
@@ -279,6 +284,8 @@ def run(
     try:
         if manifest is None and (out / "manifest.json").exists():  # another sweep got there first
             raise FolderError(f"--out {out}: another sweep started in this folder; continue it with --resume {out}")
+        if manifest is None:  # again under the lock: a file may have appeared since prepare
+            folder.check_new(out, config_names(prep.loaded))
         files.clean_temporaries(out)
         chunks.compact()  # whole lines only, before this session appends
         old_meta = _old_meta(out, log) if manifest is not None else {}

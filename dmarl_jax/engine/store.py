@@ -15,6 +15,9 @@ Layout of a folder::
                         rewritten last with "complete": true and the sha256,
                         rows and columns, arrays, shapes and dtypes of
                         summary.csv and results.npz
+    .dmarl_jax-files.json   the ledger of the files written outside those
+                        records (the configs; plots/ has its own):
+                        :mod:`dmarl_jax.engine.owned`
 
 Every file is written atomically (:mod:`dmarl_jax.engine.files`), so a
 reader sees an old file or a whole new one, and a killed sweep leaves only

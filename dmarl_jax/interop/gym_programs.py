@@ -17,6 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium import spaces as gym_spaces
 
+from dmarl_jax.config.schema import short
+from dmarl_jax.core import goals, robots
 from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState, ReachEnv
 from dmarl_jax.interop.make import make
 
@@ -151,7 +153,7 @@ def check_actions(actions, shape: tuple, n_actions: int) -> np.ndarray:
     shape ``shape``."""
     a = np.asarray(actions)
     if a.shape != shape or not np.issubdtype(a.dtype, np.integer) or a.min() < 0 or a.max() >= n_actions:
-        raise ValueError(f"actions must be integers in 0 .. {n_actions - 1} of shape {shape}, got {actions!r}")
+        raise ValueError(f"actions must be integers in 0 .. {n_actions - 1} of shape {shape}, got {short(actions)}")
     return a.astype(np.int32)
 
 
@@ -164,8 +166,73 @@ def host_info(info: dict) -> dict:
     }
 
 
-def goal_option(options: dict | None, shape: tuple):
-    """The goal of a reset's ``options`` (``{"goal": g}``) broadcast to
-    ``shape`` as float32, or None."""
+#: How far a pose goal's rotation part may be from a rotation, entry by
+#: entry of R R^T - I and in det R - 1: float32 rotations and ones written
+#: to four decimals (0.7071 for sqrt(1/2)) pass, anything else is refused.
+ROTATION_TOLERANCE = 1e-3
+
+
+def _first_lane(bad: np.ndarray, goal: np.ndarray) -> tuple[int, str]:
+    """The first row ``bad`` flags, and how a message names it (its lane
+    where ``goal`` holds one per lane of the vector env)."""
+    i = int(np.flatnonzero(bad)[0])
+    return i, "" if goal.ndim == 1 else f" (lane {i})"
+
+
+def goal_option(options: dict | None, spec: EnvSpec, params: EnvParams, batch: int | None = None):
+    """The goal of a reset's ``options`` (``{"goal": g}``) as float32, checked,
+    or None (no options, or no ``"goal"`` in them).
+
+    g holds :attr:`EnvSpec.goal_size <dmarl_jax.core.env.EnvSpec.goal_size>`
+    numbers G (a position x, y, z; a pose goal's position, then its
+    rotation row by row), or for a vector env of ``batch`` lanes either G
+    (every lane) or [batch, G]; every number finite, every position within
+    the arm's reach plus ``params.tolerance``, every rotation a rotation.
+
+    Raises:
+      ValueError: one line naming ``options["goal"]`` (or an unknown key of
+        ``options``) and what is allowed.
+    """
+    if options is not None and (not isinstance(options, dict) or set(options) - {"goal"}):
+        given = sorted(map(str, set(options) - {"goal"})) if isinstance(options, dict) else type(options).__name__
+        raise ValueError(f"options must be None or a dict with the key 'goal', got {short(given)}")
     goal = None if options is None else options.get("goal")
-    return None if goal is None else jnp.asarray(np.broadcast_to(np.asarray(goal, np.float32), shape))
+    if goal is None:
+        return None
+    G = spec.goal_size
+    what = "x, y, z" if G == goals.POSITION_SIZE else "x, y, z, then the 3 x 3 rotation row by row"
+    allowed = f"({G},)" if batch is None else f"({G},) or ({batch}, {G})"
+    try:
+        g = np.asarray(goal, np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f'options["goal"] must be numbers of shape {allowed} ({what}), got {short(goal)}') from None
+    if g.shape not in ((G,), (batch, G)):
+        raise ValueError(f'options["goal"] has shape {g.shape}; allowed: shape {allowed} ({what}) of numbers')
+    rows = g.reshape(-1, G)
+    if not np.isfinite(rows).all():
+        raise ValueError(f'options["goal"] must be finite, got {short(goal)}')
+    reach = robots.reach_bound(jax.tree.map(np.asarray, params.robot))
+    tolerance = float(params.tolerance)
+    norm = np.sqrt(np.sum(np.square(rows[:, : goals.POSITION_SIZE]), axis=1))
+    far = norm - reach > tolerance + 1e-5 * (norm + reach)
+    if far.any():
+        i, lane = _first_lane(far, g)
+        raise ValueError(
+            f'options["goal"]{lane} lies {norm[i]:.6g} from the base, beyond the arm\'s reach of '
+            f"{reach:.6g} plus env.tolerance = {tolerance:g}: never reached; allowed: a position within "
+            f"{reach + tolerance:.6g} of the base"
+        )
+    if G == goals.POSE_SIZE:
+        rot = rows[:, goals.POSITION_SIZE :].reshape(-1, 3, 3)
+        gram = np.abs(rot @ np.swapaxes(rot, 1, 2) - np.eye(3)).max(axis=(1, 2))
+        det = np.linalg.det(rot)
+        bad = (gram > ROTATION_TOLERANCE) | (np.abs(det - 1.0) > ROTATION_TOLERANCE)
+        if bad.any():
+            i, lane = _first_lane(bad, g)
+            raise ValueError(
+                f'options["goal"]{lane}: its last 9 numbers are no rotation (|R R^T - I| up to '
+                f"{gram[i]:.3g}, det R = {det[i]:.6g}); "
+                f"allowed: an orthonormal matrix with det 1, row by row, within {ROTATION_TOLERANCE:g}"
+            )
+    shape = (G,) if batch is None else (batch, G)
+    return jnp.asarray(np.broadcast_to(g.astype(np.float32), shape))

@@ -11,9 +11,10 @@ They live in :mod:`~dmarl_jax.interop.reach_gym_env` and
 :mod:`~dmarl_jax.interop.reach_vector_env`, on the compiled programs of
 :mod:`~dmarl_jax.interop.gym_programs`; this module re-exports them.
 
-Importing this module registers ``dmarl_jax/<config>-v0`` for every shipped
-config (:func:`register_envs`): Gymnasium 1.x loads no plugins from package
-entry points, so ``import dmarl_jax.interop.gymnasium_env`` first, or name the
+``import dmarl_jax`` registers ``dmarl_jax/<config>-v0`` for every shipped
+config once Gymnasium is imported, before or after it, and never imports
+Gymnasium itself (:mod:`dmarl_jax.interop.registration`); importing this
+module registers them too (:func:`register_envs`), and so does naming the
 module in the id, ``gymnasium.make("dmarl_jax.interop.gymnasium_env:dmarl_jax/paper_scara-v0")``.
 ``gymnasium.make``'s keyword arguments are config overrides
 (:func:`dmarl_jax.interop.make.make`), e.g. ``observation={"kind": "continuous"}``.
@@ -38,24 +39,15 @@ end episodes earlier.
 from __future__ import annotations
 
 import gymnasium
-from gymnasium.envs.registration import registry
 
-from dmarl_jax import config as C
+from dmarl_jax.interop import registration
 from dmarl_jax.interop.gym_programs import gymnasium_space
 from dmarl_jax.interop.reach_gym_env import ReachGymEnv
 from dmarl_jax.interop.reach_vector_env import ReachVectorEnv
+from dmarl_jax.interop.registration import ENTRY_POINT, NAMESPACE, VECTOR_ENTRY_POINT, VERSION, env_id
 
 __all__ = ["ReachGymEnv", "ReachVectorEnv", "env_id", "gymnasium_space", "register_envs"]
-
-NAMESPACE = "dmarl_jax"
-VERSION = 0
-ENTRY_POINT = f"{__name__}:ReachGymEnv"
-VECTOR_ENTRY_POINT = f"{__name__}:ReachVectorEnv"
-
-
-def env_id(name: str) -> str:
-    """The Gymnasium id of a shipped config: ``dmarl_jax/<name>-v0``."""
-    return f"{NAMESPACE}/{name}-v{VERSION}"
+__all__ += ["ENTRY_POINT", "NAMESPACE", "VECTOR_ENTRY_POINT", "VERSION"]
 
 
 def register_envs() -> list[str]:
@@ -63,21 +55,13 @@ def register_envs() -> list[str]:
     (``dmarl_jax.config.shipped()``), with :class:`ReachGymEnv` as entry
     point and :class:`ReachVectorEnv` as vector entry point, no TimeLimit
     wrapper (the env truncates at its own step limit). Ids already in the
-    registry are left as they are. Called on import of this module.
+    registry are left as they are. Called on import of this module
+    (:func:`dmarl_jax.interop.registration.register_envs`).
 
     Returns:
       The ids this call registered.
     """
-    added = []
-    for name in C.shipped():
-        id_ = env_id(name)
-        if id_ in registry:
-            continue
-        gymnasium.register(
-            id=id_, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT, kwargs={"name_or_path": name}
-        )
-        added.append(id_)
-    return added
+    return registration.register_envs(gymnasium)
 
 
 register_envs()

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from dmarl_jax import config as C
+from dmarl_jax.config import grids
 from dmarl_jax.core.env import EnvParams, ReachEnv
 
 
@@ -14,11 +15,14 @@ def config_of(name_or_path, **overrides) -> dict:
     a TOML file, with ``overrides`` given per section (``env={"tolerance":
     0.5}``) or as dotted keys (``**{"env.tolerance": 0.5}``).
 
+    A config whose [sweep] holds one setting gives that setting; one with
+    more is refused (:func:`one_setting`).
+
     Raises:
-      ConfigError: an unknown config, section or key, or a value out of its
-        range (the message names it).
+      ConfigError: an unknown config, section or key, a value out of its
+        range (the message names it), or a [sweep] of several settings.
     """
-    cfg = C.load(name_or_path)
+    cfg = one_setting(C.load(name_or_path), str(name_or_path))
     flat = {}
     for key, value in overrides.items():
         if "." in key:
@@ -60,8 +64,35 @@ def name_of(name_or_path) -> str:
     return Path(str(name_or_path)).stem if str(name_or_path).endswith(".toml") else str(name_or_path)
 
 
+def one_setting(cfg: dict, name: str) -> dict:
+    """A validated config as one setting: itself without a [sweep], or the
+    one setting of a sweep that has a single one (its [sweep] dropped).
+
+    Raises:
+      ConfigError: the sweep has several settings (one line naming the
+        config and pointing to the sweep command).
+    """
+    if "sweep" not in cfg:
+        return cfg
+    n = grids.count(cfg)
+    if n != 1:
+        raise C.ConfigError(
+            f"{name}: the config has a [sweep] of {n:,} settings, and an env takes one setting; "
+            f"run the sweep with python -m dmarl_jax.sweep --config {name}, or give a config without [sweep]"
+        )
+    (setting,) = grids.expand(cfg)
+    out = C.with_overrides(cfg, setting, source=name, checked=True) if setting else dict(cfg)
+    return {k: v for k, v in out.items() if k != "sweep"}
+
+
 def env_of(cfg: dict, name: str) -> tuple[ReachEnv, EnvParams]:
     """(env, env_params) of a validated config (:func:`config_of`), the env
-    named ``name``."""
+    named ``name``.
+
+    Raises:
+      ConfigError: ``cfg`` has a [sweep] of several settings
+        (:func:`one_setting`).
+    """
+    cfg = one_setting(cfg, name)
     params = C.params(cfg).env
     return ReachEnv(C.env_spec(cfg), params, name=name), params

@@ -35,18 +35,22 @@ class ReachGymEnv(gymnasium.Env):
       gymnax_env, env_params: instead of a config, a
         :class:`~dmarl_jax.core.env.ReachEnv` and its params (default: its
         ``default_params``), as :func:`dmarl_jax.make` returns them.
-      render_mode: None, or ``"rgb_array"`` (a matplotlib drawing of the
-        arm and the goal, seen from above, with a side view for a non-planar
-        arm).
+      render_mode: None, or ``"rgb_array"`` (a uint8 frame of the arm, the
+        goal and the tool, seen from above, with a side view for a
+        non-planar arm: :mod:`dmarl_jax.interop.render`).
       max_episode_steps: the env's step limit (the override
         ``env={"max_steps": n}``); default the config's.
       **overrides: config overrides, per section (``observation={"kind":
         "continuous"}``) or as dotted keys.
 
     Spaces: ``action_space`` is MultiDiscrete([n_actions] * J), int32, one
-    increment per joint; ``observation_space`` is MultiDiscrete([n_states] *
+    increment per joint, or with ``actions={"space": "discrete"}`` a
+    ``gymnasium.spaces.Discrete(n_actions**J)``, one joint action (joint 0
+    the least significant digit: :func:`dmarl_jax.core.spaces.decode_joint_action`);
+    ``observation_space`` is MultiDiscrete([n_states] *
     J), int32, each joint agent's state index (``observation.kind =
-    "indices"``), or a float32 Box [2 J + 9] (``"continuous"``).
+    "indices"``), or a float32 Box [2 J + 9] (``"continuous"``; [2 J + 15]
+    towards pose goals).
 
     ``reset(seed=None, options=None)`` -> (obs, info); ``options={"goal":
     [x, y, z]}`` sets the episode's goal instead of drawing one (a pose
@@ -102,7 +106,7 @@ class ReachGymEnv(gymnasium.Env):
         else:
             self._episode += 1
         last = None if fresh or self.gymnax_env.spec.start != "continue" else self._state
-        goal = goal_option(options, (self.gymnax_env.spec.goal_size,))
+        goal = goal_option(options, self.gymnax_env.spec, self.env_params)
         state, obs, info = self._programs.reset(
             jnp.asarray(self._words), jnp.int32(self._episode), self.env_params, goal, last, jnp.bool_(False)
         )
@@ -113,7 +117,7 @@ class ReachGymEnv(gymnasium.Env):
     def step(self, action):
         if self._state is None:
             raise RuntimeError("call reset before step")
-        a = check_actions(action, self.action_space.shape, self.gymnax_env.spec.n_actions)
+        a = check_actions(action, self.action_space.shape, self.gymnax_env.num_actions)
         new, obs, reward, terminated, truncated, info = self._programs.step(
             self._state, jnp.asarray(a), self.env_params
         )
@@ -126,10 +130,5 @@ class ReachGymEnv(gymnasium.Env):
             return None
         if self._state is None:
             raise RuntimeError("call reset before render")
-        return render.arm_image(
-            self.env_params.robot,
-            np.asarray(self._state.q),
-            np.asarray(self._state.goal),
-            float(self.env_params.tolerance),
-            self.gymnax_env.name,
-        )
+        p = self.env_params
+        return render.arm_image(p.robot, self._state.q, self._state.goal, float(p.tolerance))

@@ -15,6 +15,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dmarl_jax.core.env import EnvParams, EnvState, ReachEnv
+from dmarl_jax.interop import render
 from dmarl_jax.interop.gym_programs import build_env, check_actions, goal_option, gymnasium_space, programs, seed_words
 
 __all__ = ["ReachVectorEnv"]
@@ -28,12 +29,15 @@ class ReachVectorEnv(VectorEnv):
       name_or_path, gymnax_env, env_params, max_episode_steps, **overrides: as
         :class:`~dmarl_jax.interop.reach_gym_env.ReachGymEnv`.
       num_envs: the number of arms B.
+      render_mode: None, or ``"rgb_array"``: :meth:`render` returns one
+        frame per lane.
 
     ``single_action_space`` and ``single_observation_space`` are
     :class:`~dmarl_jax.interop.reach_gym_env.ReachGymEnv`'s; ``action_space`` and ``observation_space`` are
     them batched (MultiDiscrete or Box with a leading axis B).
 
-    ``step(actions)`` with actions [B, J] returns (obs [B, ...], rewards
+    ``step(actions)`` with actions [B, J] (or [B] joint actions with
+    ``actions={"space": "discrete"}``) returns (obs [B, ...], rewards
     float64 [B], terminations [B], truncations [B], infos). A lane whose
     episode ends in the step is reset in the same step
     (``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``): its
@@ -53,7 +57,11 @@ class ReachVectorEnv(VectorEnv):
     """
 
     # An instance attribute, as VectorEnv declares it; __init__ gives each instance its own copy.
-    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
+    metadata: dict[str, Any] = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 30,
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+    }
 
     def __init__(
         self,
@@ -66,14 +74,14 @@ class ReachVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **overrides,
     ):
-        if render_mode is not None:
-            raise ValueError(f"ReachVectorEnv does not render, got render_mode={render_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs!r}")
         self.gymnax_env, self.env_params = build_env(name_or_path, gymnax_env, env_params, max_episode_steps, overrides)
         self.metadata = dict(type(self).metadata)
         self.num_envs = int(num_envs)
-        self.render_mode = None
+        self.render_mode = render_mode
         gx, p = self.gymnax_env, self.env_params
         self.single_action_space = gymnasium_space(gx.action_space(p))
         self.single_observation_space = gymnasium_space(gx.observation_space(p))
@@ -113,7 +121,7 @@ class ReachVectorEnv(VectorEnv):
         self._seeded[:] = True
         previous = jnp.zeros(B, jnp.int32) if self._episode is None else self._episode + 1
         episode = jnp.where(jnp.asarray(fresh), 0, previous)
-        goal = goal_option(options, (B, self.gymnax_env.spec.goal_size))
+        goal = goal_option(options, self.gymnax_env.spec, self.env_params, batch=B)
         last = self._states if self.gymnax_env.spec.start == "continue" else None
         states, obs, info = self._programs.vreset(
             jnp.asarray(self._words), episode, self.env_params, goal, last, jnp.asarray(fresh)
@@ -125,7 +133,7 @@ class ReachVectorEnv(VectorEnv):
     def step(self, actions):
         if self._states is None:
             raise RuntimeError("call reset before step")
-        a = check_actions(actions, self.action_space.shape, self.gymnax_env.spec.n_actions)
+        a = check_actions(actions, self.action_space.shape, self.gymnax_env.num_actions)
         out = self._programs.vstep(
             jnp.asarray(self._words), self._episode, self._states, jnp.asarray(a), self.env_params
         )
@@ -141,6 +149,19 @@ class ReachVectorEnv(VectorEnv):
             infos["final_obs"], infos["_final_obs"] = lanes, done.copy()
             infos["final_info"], infos["_final_info"] = self._infos(final, done), done.copy()
         return np.array(obs), np.asarray(reward, np.float64), terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """With ``render_mode="rgb_array"``, one frame per lane, as
+        Gymnasium's vector envs return them (``gymnasium.wrappers.vector.HumanRendering``
+        tiles them): :meth:`ReachGymEnv.render
+        <dmarl_jax.interop.reach_gym_env.ReachGymEnv.render>`'s frame of each
+        lane's arm; None without a render mode."""
+        if self.render_mode is None:
+            return None
+        if self._states is None:
+            raise RuntimeError("call reset before render")
+        p = self.env_params
+        return render.arm_images(p.robot, self._states.q, self._states.goal, float(p.tolerance))
 
     def _infos(self, info: dict, mask: np.ndarray | None = None) -> dict:
         """Gymnasium's batched info: each key's [B] array with its ``_key``

@@ -14,13 +14,11 @@ from __future__ import annotations
 import csv
 import io
 import itertools
-import os
 from pathlib import Path
 
 import numpy as np
 
-from dmarl_jax.engine import files
-from dmarl_jax.engine.paths import PathError, check_new_file
+from dmarl_jax.engine import owned
 from dmarl_jax.report.long_table import CONVERGENCE, EpisodeTableError, episode_table
 
 __all__ = [
@@ -128,8 +126,8 @@ def require(format: str) -> None:
 
 
 def is_episode_table(path) -> bool:
-    """True when ``path`` is a table this module writes, so that it may be
-    replaced: a parquet file whose schema metadata has
+    """True when ``path`` looks like a table this module writes (whether
+    it may be replaced is its folder's ledger's to say, :func:`check_target`): a parquet file whose schema metadata has
     :data:`PARQUET_MARK` (read with pyarrow), or a CSV whose header line is
     one :func:`csv_chunks` writes (it begins with ``experiment,setting``,
     holds ``restart,episode`` and ends with ``episodes_to_convergence``).
@@ -158,20 +156,14 @@ def is_episode_table(path) -> bool:
 def check_target(path, flag: str | None = None) -> Path:
     """Refuses, before any work, a file that cannot be written
     (:func:`dmarl_jax.engine.paths.check_new_file`) or that exists and is
-    not a table this module wrote (:func:`is_episode_table`): the library
-    never replaces a file of yours.
+    not a file the library wrote there (:func:`dmarl_jax.engine.owned.check_file`:
+    its folder's ledger does not record its bytes): the library never
+    replaces a file of yours.
 
     Raises:
-      PathError: one line naming the path (and flag) and why.
+      PathError, owned.NotOwnedError: one line naming the path (and flag) and why.
     """
-    p = check_new_file(path, flag)
-    if os.path.lexists(p) and not is_episode_table(p):
-        label = f"{flag} {path}" if flag else str(path)
-        raise PathError(
-            f"{label}: exists and is not an episode table written by dmarl_jax; it is left as it is "
-            f"(remove it or choose another name)"
-        )
-    return p
+    return owned.check_file(path, flag)
 
 
 def _cell_text(column: np.ndarray) -> list[str]:
@@ -224,8 +216,8 @@ def write_episode_table(path, table_or_results, format: str | None = None) -> Pa
     an empty field. Parquet: the columns' dtypes as they are.
 
     Args:
-      path: the file; an existing file is replaced only when it is a table
-        this module wrote (:func:`is_episode_table`).
+      path: the file; an existing file is replaced only when the library
+        wrote it there (:func:`check_target`).
       table_or_results: a table, or anything :func:`episode_table` takes.
       format: ``"csv"`` or ``"parquet"``; None: from the suffix of ``path``
         (``.csv``, ``.parquet``).
@@ -236,8 +228,8 @@ def write_episode_table(path, table_or_results, format: str | None = None) -> Pa
     Raises:
       EpisodeTableError: an unknown format or suffix, parquet without
         pyarrow, or results the table cannot be built from.
-      PathError: ``path`` cannot be written, or holds a file this module
-        did not write.
+      PathError: ``path`` cannot be written.
+      owned.NotOwnedError: it holds a file the library did not write.
       OSError: the write failed (the old file, if any, is left as it was).
     """
     p = check_target(path)
@@ -245,9 +237,7 @@ def write_episode_table(path, table_or_results, format: str | None = None) -> Pa
     require(fmt)
     table = _as_table(table_or_results)
     data = parquet_bytes(table) if fmt == "parquet" else csv_text(table).encode()
-    check_target(p)  # it may have become someone's file meanwhile
-    files.atomic_write_bytes(p, data)
-    return p
+    return owned.write_file(p, data)  # checked again: it may have become someone's file meanwhile
 
 
 def to_pandas(table_or_results):

@@ -1,4 +1,6 @@
-"""The figures of a results folder, each written atomically as a PNG: the
+"""The figures of a results folder, each written atomically as a PNG (and
+replacing only a figure the library wrote there,
+:func:`dmarl_jax.engine.owned.write_file`): the
 paper's Figs. 7 to 10 of an experiment (learning curve, trace of the best
 run, histogram of episodes to convergence) and a sweep's heatmap and
 learning curves. Each figure is built with ``matplotlib.figure`` on the Agg
@@ -17,7 +19,7 @@ from matplotlib.figure import Figure
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
-from dmarl_jax.engine import files
+from dmarl_jax.engine import owned
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.report import arms, curves, metrics, sweeps
 from dmarl_jax.report.tables import ranked, summaries, value_text
@@ -144,8 +146,7 @@ def _save(fig: Figure, path: Path, dpi: int) -> Path:
     # leave margins otherwise.
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    files.atomic_write_bytes(path, buf.getvalue())
-    return path
+    return owned.write_file(path, buf.getvalue())
 
 
 def write_sweep_figures(out_dir, res: ExperimentResult, dpi: int = 100) -> list[Path]:
@@ -200,6 +201,21 @@ def write_sweep_figures(out_dir, res: ExperimentResult, dpi: int = 100) -> list[
     fig.suptitle(f"{name} ({cfg['robot']['name']}): learning curves", fontsize=9)
     written.append(_save(fig, out_dir / f"{name}_curves.png", dpi))
     return written
+
+
+#: The figures an experiment ``{name}`` may have (which are drawn depends on its data).
+FIGURES = (
+    "{name}_heatmap.png",
+    "{name}_curves.png",
+    "{name}_learning_curve.png",
+    "{name}_trace.png",
+    "{name}_convergence_hist.png",
+)
+
+
+def figure_names(res: ExperimentResult) -> list[str]:
+    """The names :func:`write_experiment_figures` may write for ``res``."""
+    return [f.format(name=res.cfg["experiment"]["name"]) for f in FIGURES]
 
 
 def write_experiment_figures(out_dir, res: ExperimentResult, dpi: int = 100) -> list[Path]:

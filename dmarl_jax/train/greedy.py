@@ -89,9 +89,10 @@ def make_reach(spec: TrainSpec, tie_break: str = "first", record: bool = False):
                 path = path.at[st.t].set(st.q)
             return st, obs, info["distance"], reached, path
 
-        # A goal already within the tolerance at the start needs no step (a
-        # pose goal: within both tolerances).
-        done = ev.terminated if ev.pose is not None else ev.distance <= params.tolerance
+        # A goal already reached at the start needs no step: the reward
+        # kind's success rule (the authors' kind: also the elbow >= 0; a pose
+        # goal: within both tolerances), as the env's.
+        done = ev.terminated
         st, _, dist, success, path = jax.lax.while_loop(cond, body, (state, ev.obs, ev.distance, done, path))
         return Reach(steps=st.t, success=success, final_distance=dist, q_final=st.q, path=path)
 

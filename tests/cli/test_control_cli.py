@@ -5,7 +5,6 @@ import os
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 
 from dmarl_jax import config as C, control as control_cli
-from dmarl_jax.engine import controller as ctl
+from dmarl_jax.engine import controller as ctl, owned
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -141,9 +140,8 @@ def files(folder):
 
 
 def test_goals_beyond_the_memory_budget_are_refused_at_once(cfg_file, capsys, no_work):
-    t0 = time.perf_counter()
+    # no_work: refused before any training or rollout starts.
     assert control_cli.main(["--config", str(cfg_file), *TINY, "--goals", "1000000000"]) == 2
-    assert time.perf_counter() - t0 < 1.0
     line = one_error_line(capsys, "--goals 1000000000", "GiB")
     most = int(re.search(r"allowed: at most (\d+)$", line).group(1))
     assert 1 <= most < 10**9
@@ -226,9 +224,15 @@ def test_files_the_library_did_not_write_are_never_replaced(tmp_path, cfg_file, 
     user_gif = _user_gif(tmp_path / "holiday.gif")
     before = files(tmp_path)
     assert control_cli.main(["--config", str(cfg_file), *TINY, "--save", str(user_npz)]) == 2
-    one_error_line(capsys, "--save", user_npz, "not a dmarl_jax controller file")
+    one_error_line(capsys, "--save", user_npz, "not a file dmarl_jax wrote")
     assert control_cli.main(["--config", str(cfg_file), *TINY, "--gif", str(user_gif)]) == 2
-    one_error_line(capsys, "--gif", user_gif, "not an animation written by this command")
+    one_error_line(capsys, "--gif", user_gif, "not a file dmarl_jax wrote")
+    # An animation carrying the command's mark, but not one the library wrote there.
+    marked = tmp_path / "marked.gif"
+    marked.write_bytes(control_cli.mark_gif(user_gif.read_bytes()))
+    before = files(tmp_path)
+    assert control_cli.main(["--config", str(cfg_file), *TINY, "--gif", str(marked)]) == 2
+    one_error_line(capsys, "--gif", marked, "not a file dmarl_jax wrote")
     # Nor the config given, nor one file for two outputs.
     assert control_cli.main(["--config", str(cfg_file), *TINY, "--gif", str(cfg_file)]) == 2
     one_error_line(capsys, "--gif", cfg_file)
@@ -301,8 +305,7 @@ def test_its_own_files_are_replaced_atomically(tmp_path, cfg_file, capsys):
     new animation carries the mark, and no temporary file stays behind."""
     saved = ctl.Controller(small_cfg(), np.zeros((3, 27, 5), np.float32)).save(tmp_path / "ctl.npz")
     gif = tmp_path / "arm.gif"
-    gif.write_bytes(control_cli.mark_gif(_user_gif(tmp_path / "old.gif").read_bytes()))
-    (tmp_path / "old.gif").unlink()
+    control_cli.write_gif(gif, lambda tmp: _user_gif(Path(tmp)))
     old_gif = gif.read_bytes()
     assert (
         control_cli.main(
@@ -327,7 +330,9 @@ def test_its_own_files_are_replaced_atomically(tmp_path, cfg_file, capsys):
         == 0
     )
     capsys.readouterr()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["arm.gif", "ctl.npz", "ctl.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [".lock", owned.LEDGER, "arm.gif", "ctl.npz", "ctl.toml"]
+    )
     back = ctl.Controller.load(saved)
     assert back.cfg["env"]["max_steps"] == 10 and back.info["restarts"] == 1
     new_gif = gif.read_bytes()

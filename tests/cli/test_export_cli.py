@@ -13,6 +13,7 @@ import pytest
 from builders import smoke
 
 from dmarl_jax import config as C, export, sweep
+from dmarl_jax.engine import owned
 from dmarl_jax.report import episodes
 
 
@@ -81,13 +82,19 @@ def test_out_writes_the_file_and_replaces_only_its_own(finished, tmp_path, capsy
     target = tmp_path / "episodes.csv"
     assert main(finished, "--out", target) == 0
     assert capsys.readouterr().out.strip() == str(target)
-    assert [p.name for p in tmp_path.iterdir()] == ["episodes.csv"]  # no temporary file left
+    # No temporary file left; the folder's lock and the ledger that records the table.
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([".lock", owned.LEDGER, "episodes.csv"])
     text = target.read_text()
     assert text == episodes.csv_text(episodes.episode_table(finished)) and len(text.splitlines()) == 1 + 24
-    target.write_text(text.splitlines()[0] + "\n")  # its header alone: still a table of its own
-    assert main(finished, "--out", target) == 0
+    assert main(finished, "--out", target) == 0  # its own file, replaced
     assert target.read_text() == text
     capsys.readouterr()
+    # Edited by the user, its header kept: no longer the library's.
+    target.write_text(text.splitlines()[0] + "\n" + "smoke,0,edited\n")
+    edited = target.read_bytes()
+    assert main(finished, "--out", target) == 2
+    one_error_line(capsys, "--out", target, "not a file dmarl_jax wrote")
+    assert target.read_bytes() == edited
     other = tmp_path / "table.dat"
     assert main(finished, "--out", other, "--format", "csv") == 0 and other.read_text() == text
     capsys.readouterr()
@@ -121,8 +128,19 @@ def test_a_file_the_library_did_not_write_is_left_as_it_is(finished, tmp_path, c
     mine.write_text("experiment,setting,note\nsmoke,0,keep me\n")
     before = mine.read_bytes()
     assert main(finished, "--out", mine) == 2
-    one_error_line(capsys, "--out", mine, "not an episode table")
+    one_error_line(capsys, "--out", mine, "not a file dmarl_jax wrote")
     assert mine.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["notes.csv"]
+    # A table of the library's copied into another folder: the copy is the user's there.
+    written = tmp_path / "written"
+    written.mkdir()
+    assert main(finished, "--out", written / "e.csv") == 0
+    capsys.readouterr()
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    shutil.copy(written / "e.csv", copy / "e.csv")
+    assert main(finished, "--out", copy / "e.csv") == 2
+    one_error_line(capsys, copy / "e.csv", "not a file dmarl_jax wrote")
+    assert [p.name for p in copy.iterdir()] == ["e.csv"]
     assert main(finished, "--out", tmp_path) == 2
     one_error_line(capsys, "--out", "a folder")
     assert main(finished, "--out", tmp_path / "missing" / "e.csv") == 2

@@ -1,6 +1,7 @@
 """``python -m dmarl_jax.plots RESULTS_DIR``: the figures of a results folder
 drawn again without rerunning it."""
 
+import errno
 import os
 import shutil
 from pathlib import Path
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from dmarl_jax import config as C, plots as plots_cli, sweep
-from dmarl_jax.engine import folder
+from dmarl_jax.engine import files, folder, owned
 from dmarl_jax.engine.execute import ExperimentResult
 
 
@@ -51,7 +52,7 @@ def test_plots_cli_redraws_a_results_folder(tmp_path, capsys):
         "tiny_planar_3link_convergence_hist.png",
     ]
     # The same files the sweep wrote into its own plots/ folder.
-    assert sorted(Path(p).name for p in printed) == sorted(p.name for p in (out / "plots").iterdir())
+    assert sorted(Path(p).name for p in printed) == sorted(p.name for p in (out / "plots").glob("*.png"))
     assert plots_cli.main([str(tmp_path / "nothing")]) == 2
 
 
@@ -169,9 +170,76 @@ def test_an_out_that_cannot_be_a_folder_is_one_line(results, tmp_path, capsys):
     assert user.read_text() == "mine" and not os.path.exists(long)
 
 
-def test_a_figure_that_cannot_be_written_is_one_line(results, tmp_path, capsys):
+def test_a_figure_that_cannot_be_written_is_one_line_naming_it(results, tmp_path, capsys, monkeypatch):
     figs = tmp_path / "figs"
-    (figs / "tiny_planar_3link_curves.png").mkdir(parents=True)  # a folder where the first figure goes
+    real = files._write
+
+    def too_large(path, data):
+        if path.suffix == ".png":
+            raise OSError(errno.EFBIG, "File too large")
+        real(path, data)
+
+    monkeypatch.setattr(files, "_write", too_large)
     assert plots_cli.main([str(results), "--out", str(figs), "--dpi", "20"]) == 2
-    one_error_line(capsys, "cannot write", figs / "tiny_planar_3link_curves.png")
-    assert [p.name for p in figs.iterdir()] == ["tiny_planar_3link_curves.png"]
+    line = one_error_line(capsys, "File too large", figs / "tiny_planar_3link_curves.png")
+    assert line.startswith(f"error: cannot write {figs / 'tiny_planar_3link_curves.png'}:")
+    assert not list(figs.glob("*.png"))
+
+
+# -- what is written: only into a folder of its own, replacing only its own files ----------
+
+
+def test_figures_of_yours_in_out_are_left_as_they_are(results, tmp_path, capsys):
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    mine = {n: f"my {n}".encode() for n in ("tiny_planar_3link_curves.png", "tiny_planar_3link_heatmap.png")}
+    for name, data in mine.items():
+        (figs / name).write_bytes(data)
+    assert plots_cli.main([str(results), "--out", str(figs), "--dpi", "20"]) == 2
+    one_error_line(capsys, "--out", figs, "did not write", "tiny_planar_3link_curves.png")
+    assert {p.name: p.read_bytes() for p in figs.iterdir()} == mine  # nothing written, not even a lock
+
+
+@pytest.mark.slow
+def test_a_figure_of_yours_in_a_folder_it_wrote_is_left_as_it_is(results, tmp_path, capsys):
+    figs = tmp_path / "figs"
+    assert plots_cli.main([str(results), "--out", str(figs), "--dpi", "20"]) == 0
+    capsys.readouterr()
+    drawn = {p.name: p.read_bytes() for p in figs.glob("*.png")}
+    # Drawn again into its own folder: its own figures are replaced.
+    assert plots_cli.main([str(results), "--out", str(figs), "--dpi", "21"]) == 0
+    capsys.readouterr()
+    redrawn = {p.name: p.read_bytes() for p in figs.glob("*.png")}
+    assert set(redrawn) == set(drawn) and redrawn != drawn
+    # One of them replaced by the user (same name, other bytes), one added.
+    curves = figs / "tiny_planar_3link_curves.png"
+    curves.write_bytes(b"my own curves")
+    (figs / "notes.txt").write_text("mine")
+    assert plots_cli.main([str(results), "--out", str(figs), "--dpi", "20"]) == 2
+    one_error_line(capsys, curves, "not a file dmarl_jax wrote")
+    assert curves.read_bytes() == b"my own curves" and (figs / "notes.txt").read_text() == "mine"
+    assert {p.name: p.read_bytes() for p in figs.glob("*.png") if p != curves} == {
+        k: v for k, v in redrawn.items() if k != curves.name
+    }
+
+
+def test_a_second_writer_is_refused_while_the_folder_is_held(results, tmp_path, capsys):
+    figs = tmp_path / "figs"
+    with owned.writing(figs):
+        lock = files.FolderLock(figs)
+        with pytest.raises(RuntimeError, match="another dmarl_jax command is writing"):
+            lock.acquire()
+
+
+def test_the_plots_of_a_folder_written_before_the_ledger_are_replaced(results, capsys):
+    # A results folder of an earlier version: its plots/ without a ledger.
+    plots = results / "plots"
+    (plots / owned.LEDGER).unlink()
+    (plots / ".lock").unlink(missing_ok=True)
+    (plots / "notes.txt").write_text("mine")
+    before = {p.name: p.read_bytes() for p in plots.glob("*.png")}
+    assert plots_cli.main([str(results), "--dpi", "20"]) == 0
+    capsys.readouterr()
+    after = {p.name: p.read_bytes() for p in plots.glob("*.png")}
+    assert set(after) == set(before) and all(after[k] != before[k] for k in before)
+    assert (plots / "notes.txt").read_text() == "mine"

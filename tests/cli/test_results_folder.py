@@ -4,6 +4,7 @@ file of a finished or interrupted folder, damaged in any of several ways,
 is named when it is read, and ``--resume`` rebuilds the folder to the
 arrays of an uninterrupted run, bit for bit."""
 
+import errno
 import os
 import shutil
 import signal
@@ -18,7 +19,7 @@ import pytest
 from builders import assert_same
 
 from dmarl_jax import config as C, sweep
-from dmarl_jax.engine import execute, files, folder, resume, store
+from dmarl_jax.engine import execute, files, folder, owned, resume, store
 
 SMOKE = C.shipped_path("smoke.toml")
 ARGS = ["--config", str(SMOKE), "--chunk-runs", "4", "--quiet"]  # 4 settings x 2 restarts: 2 chunks
@@ -79,6 +80,74 @@ def test_a_config_kept_in_the_out_folder_is_never_overwritten(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "did not write ('smoke.toml')" in err[0] and "choose another --out" in err[0]
     assert mine.read_bytes() == before and sorted(p.name for p in out.iterdir()) == ["smoke.toml"]
+
+
+def _edited_copy(saved: Path) -> str:
+    """A saved config as a user edits a copy of it: the library's header
+    line kept, a comment added and a value changed."""
+    text = saved.read_text()
+    head, _, body = text.partition("\n")
+    assert folder.own_config(saved) is not None and "episodes = 5" in body
+    return f"{head}\n# my variant\n{body.replace('episodes = 5', 'episodes = 6', 1)}"
+
+
+def test_an_edited_copy_of_a_saved_config_is_never_overwritten(tmp_path, finished, capsys):
+    # Alone in a folder of its own, run with --out on that folder.
+    out = tmp_path / "variant"
+    out.mkdir()
+    mine = out / "smoke.toml"
+    mine.write_text(_edited_copy(finished[0] / "smoke.toml"))
+    before = mine.read_bytes()
+    assert main("--config", mine, "--set", "experiment.restarts=2", "--out", out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "did not write ('smoke.toml')" in err[0]
+    assert mine.read_bytes() == before and sorted(p.name for p in out.iterdir()) == ["smoke.toml"]
+    # In a folder the library wrote (a sweep stopped before its manifest), edited there.
+    early = tmp_path / "early"
+    folder.write_configs(early, ["smoke"], [SMOKE.read_text()])
+    ledger = (early / owned.LEDGER).read_bytes()
+    (early / "smoke.toml").write_text(_edited_copy(early / "smoke.toml"))
+    before = (early / "smoke.toml").read_bytes()
+    assert main("--config", early / "smoke.toml", "--set", "experiment.restarts=2", "--out", early) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{early / 'smoke.toml'}: exists and is not a file dmarl_jax wrote" in err[0]
+    assert (early / "smoke.toml").read_bytes() == before and (early / owned.LEDGER).read_bytes() == ledger
+    assert not (early / "manifest.json").exists()
+
+
+def test_a_folder_written_before_the_ledger_resumes_and_rewrites_its_plots(tmp_path, finished, capsys):
+    out = tmp_path / "old"
+    shutil.copytree(finished[0], out)
+    for p in (out / owned.LEDGER, out / "plots" / owned.LEDGER):
+        p.unlink()
+    (out / "plots" / "notes.txt").write_text("mine")
+    pngs = {p.name: p.read_bytes() for p in (out / "plots").glob("*.png")}
+    assert pngs
+    (out / "summary.csv").write_text("damaged")  # the final files are written again, plots too
+    assert main("--resume", out, "--quiet") == 0
+    capsys.readouterr()
+    meta = store.load(out)["meta"]
+    assert meta["plot_errors"] == [] and sorted(Path(p).name for p in meta["plots"]) == sorted(pngs)
+    assert (out / "plots" / "notes.txt").read_text() == "mine"
+    assert_same(store.load(out)["arrays"], finished[1])
+
+
+def test_a_write_that_fails_names_the_file(tmp_path, finished, capsys, monkeypatch):
+    out = tmp_path / "o"
+    shutil.copytree(finished[0], out)
+    (out / "summary.csv").write_text("damaged")  # the final files are written again
+    real = files._write
+
+    def too_large(path, data):
+        if path.name == "results.npz":
+            raise OSError(errno.EFBIG, "File too large")
+        real(path, data)
+
+    monkeypatch.setattr(files, "_write", too_large)
+    assert main("--resume", out, "--quiet") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: cannot write {out / 'results.npz'}: File too large;")
+    assert f"--resume {out}" in err[0]
 
 
 def test_user_files_named_like_temporaries_survive_runs_and_resumes(tmp_path, interrupted, capsys):
@@ -209,6 +278,23 @@ def test_a_damaged_interrupted_folder_resumes_to_the_same_arrays(tmp_path, finis
     assert main("--resume", out, "--quiet") == 0
     assert_same(store.load(out)["arrays"], finished[1])
     capsys.readouterr()
+
+
+def test_resume_keeps_your_edit_of_a_saved_config_beside_the_restored_one(tmp_path, finished, capsys):
+    src, want = finished
+    out = tmp_path / "run"
+    shutil.copytree(src, out)
+    (out / "smoke.toml.found-1").write_text("a file of yours\n")
+    edited = (out / "smoke.toml").read_text().replace("\n", "\n# my note\n", 1).encode()
+    (out / "smoke.toml").write_bytes(edited)
+    capsys.readouterr()
+    assert main("--resume", out) == 0
+    err = capsys.readouterr().err
+    assert f"kept as {out / 'smoke.toml.found-2'}" in err, err
+    assert (out / "smoke.toml.found-2").read_bytes() == edited
+    assert (out / "smoke.toml.found-1").read_text() == "a file of yours\n"
+    assert (out / "smoke.toml").read_bytes() == (src / "smoke.toml").read_bytes()
+    assert_same(store.load(out)["arrays"], want)
 
 
 def test_a_folder_stopped_before_its_manifest_says_to_start_again(tmp_path, capsys):

@@ -245,6 +245,8 @@ CLI_BAD = [
     ("", ("--set", "reward.kind=sparse"), "reward.kind: 'sparse' is not allowed; allowed: "),
     ("", ("--set", "experiment.seed=-3"), "experiment.seed: -3 is out of range"),
     ("", ("--set", "env.max_steps=[1, 2]"), "env.max_steps: expected an integer (one value"),
+    ("[experiment]\nseed = " + "1" * 5000 + "\n", (), "experiment.seed: an integer of more than 4,300 digits"),
+    ("", ("--set", "experiment.seed=" + "1" * 5000), "--set experiment.seed: an integer of more than 4,300"),
 ]
 
 

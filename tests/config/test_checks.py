@@ -75,6 +75,19 @@ BAD = [
     ({"experiment": {"restarts": 0}}, "experiment.restarts"),
     ({"experiment": {"episodes": 0}}, "experiment.episodes"),
     ({"env": {"max_steps": -5}}, "env.max_steps"),
+    ({"env": {"max_steps": 10**7 + 1}}, "env.max_steps: 10000001 is out of range; allowed: [1, 10000000]"),
+    ({"experiment": {"episodes": 10**6 + 1}}, "experiment.episodes: 1000001 is out of range; allowed: [1, 1000000]"),
+    # a zero that makes the task impossible
+    ({"env": {"angle_tolerance": 0.0}}, "env.angle_tolerance: 0.0 is out of range; allowed: (0, 3.14159"),
+    ({"env": {"tolerance": 0.0}}, "env.tolerance: 0.0 is out of range; allowed: (0, inf]"),
+    ({"actions": {"increments": [0.0, 0.0]}}, "actions.increments are all 0: no action moves a joint"),
+    ({"actions": {"increments": 0.0}}, "allowed: at least one nonzero increment"),
+    # integers too long to show
+    (
+        {"experiment": {"seed": 10**5000}},
+        "experiment.seed: an integer of about 5,001 digits is out of range; allowed: [0, 2147483647]",
+    ),
+    ({"experiment": {"restarts": -(10**5000)}}, "allowed: [1, 10000000]"),
     ({"env": {"goal_r_low": 30.0, "goal_r_high": 20.0}}, "env.goal_r_low (30.0) exceeds env.goal_r_high"),
     ({"env": {"goal_phi_low": 1.0, "goal_phi_high": 0.0}}, "env.goal_phi_low (1.0) exceeds"),
     ({"env": {"goal_q_low": [1.0, 0.0, 0.0], "goal_q_high": [0.0, 0.0, 0.0]}}, "env.goal_q_low"),

@@ -98,3 +98,53 @@ def test_unreadable_and_non_utf8_files(tmp_path):
     with pytest.raises(C.ConfigError) as err:
         C.load(multi)
     assert "\n" not in str(err.value)
+
+
+def test_sets_are_applied_together_then_checked_once_in_any_order():
+    cfg = C.load("smoke")  # annulus goals up to 23.375 from the base, tolerance 2
+    shorter = [("robot.lengths", [5.0, 5.0, 5.0]), ("env.goal_r_high", 16.0)]  # reach 15
+    a, b = C.apply_sets(cfg, shorter), C.apply_sets(cfg, shorter[::-1])
+    assert a == b and a["robot"]["lengths"] == [5.0, 5.0, 5.0] and a["env"]["goal_r_high"] == 16.0
+    assert a["sweep"] == cfg["sweep"] and cfg["robot"]["lengths"] is None  # the original is untouched
+    # Either alone leaves a config the checks refuse, named by the --set that made it.
+    with pytest.raises(C.ConfigError, match=r"^--set robot\.lengths: annulus goals out of reach") as err:
+        C.apply_sets(cfg, shorter[:1])
+    assert "allowed: env.goal_r_high <= 17" in str(err.value)
+    # A combination the checks refuse names every key set.
+    with pytest.raises(C.ConfigError, match=r"^--set robot\.lengths, env\.goal_r_high: annulus goals out of reach"):
+        C.apply_sets(cfg, [shorter[0], ("env.goal_r_high", 18.0)])
+    # A bad value is named on its own, before the whole is checked.
+    with pytest.raises(C.ConfigError, match=r"^--set env\.tolerance: env\.tolerance: 0\.0 is out of range"):
+        C.apply_sets(cfg, [shorter[0], ("env.tolerance", 0.0), shorter[1]])
+    # The last of a key given twice wins; a key of the resulting sweep is refused whatever the order.
+    assert C.apply_sets(cfg, [("env.tolerance", 1.0), ("env.tolerance", 3.0)])["env"]["tolerance"] == 3.0
+    grid = ("sweep.grid", {"env.tolerance": [1.0, 3.0]})
+    for sets in ([grid, ("env.tolerance", 2.5)], [("env.tolerance", 2.5), grid]):
+        with pytest.raises(C.ConfigError, match=r"^--set env\.tolerance: smoke's sweep varies env\.tolerance"):
+            C.apply_sets(cfg, sets)
+    assert C.apply_sets(cfg, [("agent.alpha", 0.2), grid])["sweep"]["grid"] == {"env.tolerance": [1.0, 3.0]}
+
+
+def test_an_integer_too_long_to_read_is_one_line_naming_its_key(tmp_path):
+    digits = "1" * 5000  # past Python's int-string limit (4300 digits)
+    path = tmp_path / "long.toml"
+    path.write_text(f'[experiment]\nname = "x{digits}"\nseed = {digits}\n')
+    with pytest.raises(C.ConfigError) as err:
+        C.load(path)
+    msg = str(err.value)
+    assert msg == (
+        f"{path}: experiment.seed: an integer of more than 4,300 digits, too long to read; allowed: [0, 2147483647]"
+    )
+    # In a table of a [sweep], or an array over several lines, the key is found all the same.
+    path.write_text(f'[sweep]\ngrid = {{ "agent.q_init" = [\n  0,\n  {digits},\n] }}\n')
+    with pytest.raises(C.ConfigError, match=r"long\.toml: sweep\.grid\.agent\.q_init: an integer of more than"):
+        C.load(path)
+    # --set: the key and its range.
+    with pytest.raises(C.ConfigError) as err:
+        C.parse_sets([f"env.max_steps={digits}"])
+    assert str(err.value) == (
+        "--set env.max_steps: an integer of more than 4,300 digits, too long to read; allowed: [1, 10000000]"
+    )
+    # One that Python reads (hexadecimal) is shown by its size.
+    with pytest.raises(C.ConfigError, match=r"^--set env\.max_steps: env\.max_steps: an integer of about 6,021 digits"):
+        C.apply_sets(C.validate({}), C.parse_sets(["env.max_steps=0x" + "f" * 5000]))

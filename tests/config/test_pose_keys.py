@@ -80,8 +80,9 @@ def test_angle_keys_are_bounded(key, value):
     _refused({**POSE, "env": {**POSE["env"], key: value}}, f"env.{key}")
 
 
-def test_the_continuous_observation_refuses_pose_goals():
-    _refused({**POSE, "observation": {"kind": "continuous"}}, "observation.kind", "pose")
+def test_the_continuous_observation_takes_pose_goals():
+    cfg = C.validate({**POSE, "observation": {"kind": "continuous"}})
+    assert C.env_spec(cfg).observation == "continuous" and C.env_spec(cfg).goal_mode == "pose"
 
 
 def test_the_table_size_guard_counts_the_729_goal_indices():

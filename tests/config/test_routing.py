@@ -104,6 +104,7 @@ ROWS = {
     "observation.dead_zone": (0.1, {"params.env.dead_zone"}, "planar"),
     "actions.increments": ([-1.0, 0.0, 1.0], {"spec.env.n_actions", "params.env.increments"}, "planar"),
     "actions.step": (0.1, {"params.env.step_size"}, "planar"),
+    "actions.space": ("discrete", {"spec.env.action_space"}, "planar"),
     "reward.kind": ("discrete", {"spec.env.reward_kind"}, "planar"),
     # beta and n are the goal's and the step's unless split.
     "reward.beta": (2.0, {R + "goal_beta", R + "step_beta"}, "planar"),
@@ -188,9 +189,13 @@ ROWS.update(declared_rows())
 
 def leaves(cfg) -> dict:
     """Every field of the config's TrainSpec and every leaf of its Params,
-    by path (the env spec of a continuous observation, which train_spec
-    refuses, from env_spec)."""
-    tabular = {**cfg, "observation": {**cfg["observation"], "kind": "indices"}}
+    by path (the env spec of a continuous observation or a discrete joint
+    action, which train_spec refuses, from env_spec)."""
+    tabular = {
+        **cfg,
+        "observation": {**cfg["observation"], "kind": "indices"},
+        "actions": {**cfg["actions"], "space": "multidiscrete"},
+    }
     spec, params = dataclasses.replace(C.train_spec(tabular), env=C.env_spec(cfg)), C.params(cfg)
     out = {}
     for f in dataclasses.fields(spec):

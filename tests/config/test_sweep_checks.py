@@ -5,7 +5,6 @@ of settings and with arrays over each group, so the largest grid allowed
 callable."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -244,28 +243,17 @@ def test_a_grid_is_checked_once_per_group(monkeypatch):
     assert calls == ["g.toml", first_bad]
 
 
-def test_the_largest_grid_validates_and_expands_in_seconds():
-    """The documented maximum, 10^6 settings, must take under a minute: a
-    fifth of it under a fifth of that (one by one took about a millisecond
-    per setting)."""
-    n = 200_000
-    raw = merge(
-        SHORT,
-        {
-            "sweep": {
-                "grid": {
-                    "agent.alpha": [(i + 1) / 100 for i in range(100)],
-                    "agent.gamma": [i / 100 for i in range(100)],
-                    "reward.n": [1.0 + i / 20 for i in range(20)],
-                }
-            }
-        },
-    )
-    start = time.perf_counter()
+def test_a_grid_validates_and_expands_to_every_crossed_setting_in_order():
+    """Every combination once, the last key varying fastest, each a plain
+    override dict (the time a 10^6-setting grid takes is measured by
+    bench/sweep_scale.py, not here)."""
+    alphas, gammas, ns = [0.1, 0.2, 0.3], [0.0, 0.5], [1.0, 2.0, 3.0, 4.0]
+    raw = merge(SHORT, {"sweep": {"grid": {"agent.alpha": alphas, "agent.gamma": gammas, "reward.n": ns}}})
     cfg = C.apply_sets(C.validate(raw), C.parse_sets(["env.tolerance=1.5"]))
     settings = grids.expand(cfg)
-    elapsed = time.perf_counter() - start
-    assert len(settings) == n and elapsed < 60 * n / grids.MAX_SETTINGS, f"{elapsed:.1f} s"
+    want = [{"agent.alpha": a, "agent.gamma": g, "reward.n": n} for a in alphas for g in gammas for n in ns]
+    assert settings == want
+    assert cfg["env"]["tolerance"] == 1.5
 
 
 def test_progress_goes_to_the_callable_once_the_check_runs_long(monkeypatch, tmp_path):

@@ -246,10 +246,11 @@ def test_success_needs_both_the_position_and_the_angle(kinematics):
     assert set(info) == {"pos", "distance", "position_distance", "angle", "truncated"}
 
 
-def test_pose_env_observation_space_and_continuous_refusal():
+def test_pose_env_observation_spaces():
     env, p = _pose_env(n_bins=3)
     assert env.observation_space(p).nvec.tolist() == [729 * 3] * 6
     obs, st = env.reset(jax.random.key(0), p)
     assert st.goal.shape == (12,) and obs.shape == (6,) and int(obs.max()) < 729 * 3
-    with pytest.raises(ValueError, match="goal_mode 'pose' needs 'indices'"):
-        EnvSpec(n_joints=6, goal_mode="pose", observation="continuous")
+    env, p = _pose_env(observation="continuous")
+    obs, st = env.reset(jax.random.key(0), p)
+    assert obs.shape == env.observation_space(p).shape == (2 * 6 + 15,)

@@ -2,6 +2,7 @@
 the old file kept when a write fails, CSV columns, the folder lock, and the
 removal of the library's own temporary files only."""
 
+import errno
 import os
 
 import numpy as np
@@ -42,7 +43,7 @@ def test_csv_rows_take_the_union_of_columns():
 def test_a_second_sweep_cannot_write_a_locked_folder(tmp_path):
     folder = tmp_path / "locked"
     with files.FolderLock(folder):
-        with pytest.raises(RuntimeError, match="another sweep"):
+        with pytest.raises(RuntimeError, match="another dmarl_jax command is writing"):
             files.FolderLock(folder).acquire()
     with files.FolderLock(folder):  # released: free again
         pass
@@ -58,3 +59,21 @@ def test_temporaries_cleaned_are_only_the_librarys_own(tmp_path):
         p.write_text("")
     files.clean_temporaries(tmp_path)
     assert all(p.read_text() == "mine" for p in theirs) and not any(p.exists() for p in ours)
+
+
+@pytest.mark.parametrize("err", [errno.EFBIG, errno.ENOSPC])
+def test_a_failed_write_names_the_file_not_the_folder(tmp_path, monkeypatch, err):
+    path = tmp_path / "o" / "results.npz"
+    path.parent.mkdir()
+    real = os.fsync
+
+    def fail(fd):
+        raise OSError(err, os.strerror(err))
+
+    monkeypatch.setattr(os, "fsync", fail)
+    with pytest.raises(OSError) as caught:
+        files.atomic_write_bytes(path, b"data")
+    monkeypatch.setattr(os, "fsync", real)
+    assert caught.value.errno == err and caught.value.filename == str(path)
+    assert f"{path}" in str(caught.value) and os.strerror(err) in str(caught.value)
+    assert list(path.parent.iterdir()) == []  # no temporary file left

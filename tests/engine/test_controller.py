@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import controller as control
+from dmarl_jax.engine import controller as control, owned
 from dmarl_jax.train import greedy
 
 
@@ -226,10 +226,18 @@ def test_save_replaces_a_controller_file_but_no_other_file(tmp_path):
     user = tmp_path / "user.npz"
     np.savez(user, data=np.arange(4))
     before = user.read_bytes(), user.stat().st_mtime_ns
-    with pytest.raises(control.ControllerFileError, match="is not a dmarl_jax controller file"):
+    with pytest.raises(control.ControllerFileError, match="is not a file dmarl_jax wrote"):
         _blank().save(user)
     assert (user.read_bytes(), user.stat().st_mtime_ns) == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["ctl.npz", "user.npz"]
+    # A copy of a controller file is a controller file, but not one the library wrote there.
+    copy = tmp_path / "copy.npz"
+    copy.write_bytes(path.read_bytes())
+    assert control.is_controller_file(copy)
+    with pytest.raises(control.ControllerFileError, match="copy.npz"):
+        _blank().save(copy)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [".lock", owned.LEDGER, "copy.npz", "ctl.npz", "user.npz"]
+    )
 
 
 def test_save_is_atomic(tmp_path, monkeypatch):
@@ -246,7 +254,7 @@ def test_save_is_atomic(tmp_path, monkeypatch):
         _blank(fill=3.0).save(path)
     monkeypatch.undo()
     assert path.read_bytes() == before
-    assert [p.name for p in tmp_path.iterdir()] == ["ctl.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([".lock", owned.LEDGER, "ctl.npz"])
     np.testing.assert_array_equal(control.Controller.load(path).q_tables, 1.0)
 
 

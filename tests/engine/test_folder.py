@@ -6,7 +6,7 @@ import re
 import pytest
 
 from dmarl_jax import config as C
-from dmarl_jax.engine import files, folder, plan as plan_mod, resume
+from dmarl_jax.engine import files, folder, owned, plan as plan_mod, resume
 
 SMOKE = C.shipped_path("smoke.toml")
 
@@ -16,11 +16,24 @@ def test_check_new_accepts_only_new_empty_or_its_own_half_started_folders(tmp_pa
     half = tmp_path / "half"
     half.mkdir()
     folder.check_new(half)  # empty
-    # What a sweep killed before its manifest leaves: its empty lock, a temporary, a config it saved.
+    # What a sweep killed before its manifest leaves: its empty lock, a temporary, a config it
+    # saved and the ledger that records it.
     (half / ".lock").write_text("")
     (half / f"{files.TEMP_PREFIX}meta.json.x1y2").write_text("{")
     folder.write_configs(half, ["smoke"], [C.dumps(C.load(SMOKE))])
-    folder.check_new(half)
+    assert (half / owned.LEDGER).is_file()
+    folder.check_new(half, ["smoke.toml"])
+    # Its config edited (the header line kept, a comment added and a value changed): the user's now.
+    saved = (half / "smoke.toml").read_text()
+    edited = saved.replace("restarts = ", "# mine\nrestarts = 1 + ", 1).encode()
+    assert edited != saved.encode() and folder.own_config(half / "smoke.toml") is not None
+    (half / "smoke.toml").write_bytes(edited)
+    with pytest.raises(folder.FolderError, match=rf"{re.escape(str(half / 'smoke.toml'))}: exists and is not a file"):
+        folder.check_new(half, ["smoke.toml"])
+    with pytest.raises(folder.FolderError, match="smoke.toml"):
+        folder.write_configs(half, ["smoke"], [C.dumps(C.load(SMOKE))])
+    assert (half / "smoke.toml").read_bytes() == edited
+    (half / "smoke.toml").write_text(saved)
     (half / "manifest.json").write_text("{}")
     with pytest.raises(folder.FolderError, match="continue it with --resume"):
         folder.check_new(half)

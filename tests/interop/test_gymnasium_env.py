@@ -4,6 +4,7 @@ lanes against Gymnasium's own SyncVectorEnv over single envs in SameStep mode
 and against ReachEnv.step_env vmapped, and the automatic reset with its final
 observation."""
 
+import math
 import os
 import subprocess
 import sys
@@ -50,24 +51,40 @@ def _wrappers(env):
 
 
 @pytest.mark.slow
-def test_import_dmarl_jax_leaves_gymnasium_out_and_the_module_id_form_registers():
-    code = (
-        "import sys, dmarl_jax; assert 'gymnasium' not in sys.modules\n"
+def test_import_dmarl_jax_registers_the_ids_once_gymnasium_is_imported_and_never_imports_it():
+    after = (
+        "import sys, dmarl_jax\n"
+        "assert 'gymnasium' not in sys.modules and 'jax' not in sys.modules\n"
         "import gymnasium\n"
-        "assert 'dmarl_jax/paper_scara-v0' not in gymnasium.registry\n"
-        "env = gymnasium.make('dmarl_jax.interop.gymnasium_env:dmarl_jax/paper_scara-v0')\n"
-        "assert type(env.unwrapped).__name__ == 'ReachGymEnv' and env.unwrapped.gymnax_env.name == 'paper_scara'\n"
+        "assert set(gymnasium.registry) >= {'dmarl_jax/paper_planar-v0', 'dmarl_jax/puma560-v0'}\n"
+        "assert 'dmarl_jax.interop.gymnasium_env' not in sys.modules\n"
+        "env = gymnasium.make('dmarl_jax/paper_planar-v0')\n"
+        "assert type(env.unwrapped).__name__ == 'ReachGymEnv' and env.unwrapped.gymnax_env.name == 'paper_planar'\n"
+        "venv = gymnasium.make_vec('dmarl_jax/paper_scara-v0', 2, vectorization_mode='vector_entry_point')\n"
+        "assert type(venv).__name__ == 'ReachVectorEnv'\n"
+    )
+    before = (
+        "import gymnasium, dmarl_jax\n"
         "assert 'dmarl_jax/puma560-v0' in gymnasium.registry\n"
+        "env = gymnasium.make('dmarl_jax.interop.gymnasium_env:dmarl_jax/paper_scara-v0')\n"
+        "assert env.unwrapped.gymnax_env.name == 'paper_scara'\n"
     )
-    done = subprocess.run(
-        [sys.executable, "-W", "error", "-c", code],
-        capture_output=True,
-        text=True,
-        env={**os.environ, "JAX_PLATFORMS": "cpu"},
-        timeout=120,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
+    for code in (after, before, "import dmarl_jax, gymnasium; gymnasium.make('dmarl_jax/paper_planar-v0')"):
+        done = subprocess.run(
+            [sys.executable, "-W", "error", "-c", code],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "JAX_PLATFORMS": "cpu"},
+            timeout=120,
+            check=False,
+        )
+        assert done.returncode == 0, done.stderr
+
+
+def test_the_ids_registered_without_the_config_layer_are_the_shipped_configs():
+    from dmarl_jax.interop import registration
+
+    assert registration.shipped_names() == C.shipped()
 
 
 @pytest.mark.parametrize(
@@ -308,7 +325,92 @@ def test_render_draws_the_arm_from_above_and_a_3d_arm_from_the_side_too():
         env.reset(seed=0)
         img = env.render()
         assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
-        assert len(np.unique(img.reshape(-1, 3), axis=0)) > 10  # not a blank canvas
+        assert len(np.unique(img.reshape(-1, 3), axis=0)) >= 5  # background, axes, links, joints, goal, tool
         images[name] = img
     assert images["puma560"].shape[1] > 1.5 * images["paper_planar"].shape[1]  # two views side by side
     assert ReachGymEnv("paper_planar").render() is None
+
+
+def test_reset_checks_a_goal_given_in_its_options():
+    env = ReachGymEnv("paper_planar", **SHORT)
+    p = env.env_params
+    reach = float(np.sum(np.abs(np.asarray(p.robot.a))))  # a planar arm: the sum of its link lengths
+    tol = float(p.tolerance)
+    env.reset(seed=0, options={"goal": [reach + 0.5 * tol, 0.0, 0.0]})  # within the tolerance of the reach
+    np.testing.assert_allclose(np.asarray(env.state.goal), [reach + 0.5 * tol, 0, 0], rtol=1e-6)
+    bad = [
+        ([math.nan, 0.0, 0.0], 'options["goal"] must be finite'),
+        ([1.0, math.inf, 0.0], 'options["goal"] must be finite'),
+        ([1.0, 2.0], 'options["goal"] has shape (2,); allowed: shape (3,) (x, y, z) of numbers'),
+        (1.0, 'options["goal"] has shape (); allowed: shape (3,)'),
+        ([[1.0, 2.0, 0.0]], 'options["goal"] has shape (1, 3)'),
+        (["a", "b", "c"], 'options["goal"] must be numbers of shape (3,)'),
+        ([0.0, 0.0, reach + 2 * tol], "beyond the arm's reach of"),
+        ([-(reach + 2 * tol), 0.0, 0.0], f"allowed: a position within {reach + tol:.6g} of the base"),
+    ]
+    for goal, words in bad:
+        with pytest.raises(ValueError) as err:
+            env.reset(options={"goal": goal})
+        assert words in str(err.value) and "\n" not in str(err.value), (goal, str(err.value))
+    with pytest.raises(ValueError, match=r"^options must be None or a dict with the key 'goal', got \['gaol'\]$"):
+        env.reset(options={"gaol": [1.0, 0.0, 0.0]})
+    env.reset(options={})  # no goal given: one is drawn
+
+
+def test_a_pose_goal_needs_12_numbers_whose_rotation_is_a_rotation():
+    env = ReachGymEnv("puma560_pose_tuned", **SHORT)
+    pose = np.asarray(env.gymnax_env.sample_goal(jnp.full(6, 0.25), env.env_params), np.float64)
+    env.reset(seed=0, options={"goal": pose})
+    written = pose.copy()
+    written[3:] = np.round(written[3:], 4)  # a rotation written to four decimals
+    env.reset(options={"goal": written})
+    rot = pose[3:].reshape(3, 3)
+    bad = [
+        (pose[:3], 'options["goal"] has shape (3,); allowed: shape (12,) (x, y, z, then the 3 x 3 rotation'),
+        (np.concatenate([pose[:3], (2 * rot).ravel()]), "its last 9 numbers are no rotation"),
+        (np.concatenate([pose[:3], (-rot).ravel()]), "det R = -1"),  # a reflection
+        (np.concatenate([pose[:3], np.zeros(9)]), "allowed: an orthonormal matrix with det 1"),
+    ]
+    for goal, words in bad:
+        with pytest.raises(ValueError) as err:
+            env.reset(options={"goal": goal})
+        assert words in str(err.value) and "\n" not in str(err.value), str(err.value)
+    venv = ReachVectorEnv("puma560_pose_tuned", num_envs=2, **SHORT)
+    with pytest.raises(ValueError, match=r'options\["goal"\] \(lane 1\): its last 9 numbers are no rotation'):
+        venv.reset(seed=0, options={"goal": np.stack([pose, bad[1][0]])})
+
+
+def test_the_vector_env_checks_every_lanes_goal_and_the_actions():
+    B = 3
+    venv = ReachVectorEnv("paper_planar", num_envs=B, **SHORT)
+    reach = float(np.sum(np.abs(np.asarray(venv.env_params.robot.a))))
+    goals = np.asarray([[10.0, 5.0, 0.0], [reach + 10.0, 0.0, 0.0], [3.0, 4.0, 0.0]])
+    with pytest.raises(ValueError, match=r'options\["goal"\] \(lane 1\) lies .* beyond the arm\'s reach'):
+        venv.reset(seed=0, options={"goal": goals})
+    with pytest.raises(ValueError, match=r"has shape \(4, 3\); allowed: shape \(3,\) or \(3, 3\)"):
+        venv.reset(seed=0, options={"goal": np.zeros((B + 1, 3))})
+    venv.reset(seed=0, options={"goal": goals[0]})
+    np.testing.assert_allclose(np.asarray(venv.states.goal), np.tile(goals[0], (B, 1)))
+    for actions in (np.full((B, 3), 5), np.full((B, 3), -1), np.full((B, 3), 2.0), np.full((B,), 2), [[2, 2, 2]] * B):
+        if isinstance(actions, list):
+            venv.step(actions)  # a nested list of integers is an array of them
+            continue
+        with pytest.raises(ValueError, match=r"actions must be integers in 0 \.\. 4 of shape \(3, 3\)"):
+            venv.step(actions)
+
+
+def test_the_single_env_refuses_actions_of_another_shape_dtype_or_range():
+    env = ReachGymEnv("paper_planar", **SHORT)
+    env.reset(seed=0)
+    for action in ([7, -1, 2], [2, 2], 2, [2.0, 2.0, 2.0], [True, False, True], [[2, 2, 2]]):
+        with pytest.raises(ValueError) as err:
+            env.step(action)
+        assert str(err.value).startswith("actions must be integers in 0 .. 4 of shape (3,), got ")
+    assert env.state.t == 0  # nothing was stepped
+
+
+def test_gymnasium_make_refuses_a_config_with_a_sweep():
+    with pytest.raises(
+        C.ConfigError, match=r"^smoke: the config has a \[sweep\] of 4 settings.*python -m dmarl_jax\.sweep"
+    ):
+        gymnasium.make("dmarl_jax/smoke-v0")

@@ -11,16 +11,23 @@ from gymnax.wrappers.purerl import FlattenObservationWrapper, LogWrapper
 
 import dmarl_jax
 from dmarl_jax import config as C
-from dmarl_jax.core import spaces
+from dmarl_jax.config import grids
+from dmarl_jax.core import protocol, spaces
 from dmarl_jax.core.env import EnvState
 from dmarl_jax.core.kinematics import position_single
 from dmarl_jax.core.robots import reach_bound
+from dmarl_jax.interop.make import config_of, env_of
 
 
 @pytest.mark.parametrize("name", C.shipped())
 def test_make_builds_every_shipped_config(name):
-    env, params = dmarl_jax.make(name)
     cfg = C.load(name)
+    if grids.count(cfg) > 1:
+        with pytest.raises(C.ConfigError) as err:
+            dmarl_jax.make(name)
+        assert str(err.value).startswith(f"{name}: the config has a [sweep] of {grids.count(cfg):,} settings")
+        return
+    env, params = dmarl_jax.make(name)
     assert env.name == name and env.default_params is params
     J = C.n_joints(cfg)
     assert env.num_actions == len(cfg["actions"]["increments"])
@@ -162,3 +169,73 @@ def test_gymnax_wrappers_drive_64_envs_for_thousands_of_steps():
     np.testing.assert_array_equal(np.asarray(lens)[done], np.asarray(my_len)[done])
     np.testing.assert_allclose(np.asarray(rets)[done], np.asarray(my_ret)[done], rtol=1e-5, atol=1e-3)
     assert np.asarray(lens)[done].max() == 60
+
+
+def test_a_config_with_a_sweep_is_refused_in_one_line_pointing_to_the_sweep_command(tmp_path):
+    with pytest.raises(C.ConfigError) as err:
+        dmarl_jax.make("smoke", env={"tolerance": 3.0})
+    msg = str(err.value)
+    assert msg == (
+        "smoke: the config has a [sweep] of 4 settings, and an env takes one setting; run the sweep with "
+        "python -m dmarl_jax.sweep --config smoke, or give a config without [sweep]"
+    )
+    # env_of refuses it too (the PPO command builds its env through it).
+    with pytest.raises(C.ConfigError, match=r"^smoke: the config has a \[sweep\] of 4 settings"):
+        env_of(C.load("smoke"), "smoke")
+    # A sweep of one setting is that setting: its values, not the base's.
+    one = tmp_path / "one.toml"
+    base = C.shipped_path("smoke").read_text().split("[sweep]")[0]
+    one.write_text(base + '[sweep]\ngrid = { "env.tolerance" = [3.5] }\nchunk_runs = 4\n')
+    env, p = dmarl_jax.make(one)
+    assert float(p.tolerance) == 3.5 and env.name == "one"
+    assert "sweep" not in config_of(one) and config_of(one)["env"]["tolerance"] == 3.5
+
+
+def _at_start():
+    env, p = _planar()
+    _, st = env.reset(jax.random.key(0))
+    return env, p, st
+
+
+@pytest.mark.parametrize(
+    "action, words",
+    [
+        (jnp.asarray([2]), "action has shape (1,); allowed: shape (3,), one choice in 0 .. 4 per joint"),
+        (jnp.int32(2), "action has shape (); allowed: shape (3,)"),
+        (jnp.asarray([2, 2, 2, 2]), "action has shape (4,)"),
+        (jnp.zeros((2, 3), jnp.int32), "action has shape (2, 3); allowed: shape (3,)"),
+        (jnp.asarray([2.0, 2.0, 2.0]), "action has dtype float32; allowed: integers"),
+        (np.asarray([True, False, True]), "action has dtype bool; allowed: integers"),
+        (jnp.asarray([7, -1, 2]), "action [7, -1, 2] has choice 7 at joint 0; allowed: integers in 0 .. 4"),
+        (np.asarray([0, 5, 0], np.int64), "has choice 5 at joint 1; allowed: integers in 0 .. 4"),
+        ([0, -1, 0], "has choice -1 at joint 1"),
+    ],
+)
+def test_step_refuses_an_action_of_another_shape_dtype_or_range(action, words):
+    env, p, st = _at_start()
+    for call in (lambda: env.step(jax.random.key(1), st, action, p), lambda: env.step_env(None, st, action, p)):
+        with pytest.raises(ValueError) as err:
+            call()
+        assert words in str(err.value) and "\n" not in str(err.value)
+
+
+def test_actions_are_checked_at_trace_time_and_the_compiled_step_is_unchanged(monkeypatch):
+    env, p, st = _at_start()
+    step = jax.jit(env.step)
+    key = jax.random.key(1)
+    # Shape and dtype are static: refused when traced, under jit and vmap.
+    with pytest.raises(ValueError, match=r"action has shape \(1,\)"):
+        step(key, st, jnp.asarray([2]), p)
+    with pytest.raises(ValueError, match="action has dtype float32"):
+        jax.vmap(env.step, in_axes=(0, None, 0, None))(jax.random.split(key, 2), st, jnp.full((2, 3), 2.0), p)
+    # Values are not known under jit: what docs/interop.md states (clamped, negatives from the end).
+    got = step(key, st, jnp.asarray([7, -1, 2]), p)[1].q
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(env.step(key, st, jnp.asarray([4, 4, 2]), p)[1].q))
+    # A list is taken as an array.
+    act = jnp.asarray([4, 0, 2])
+    want = np.asarray(env.step_env(None, st, act, p)[1].q)
+    np.testing.assert_array_equal(np.asarray(env.step_env(None, st, [4, 0, 2], p)[1].q), want)
+    # Valid actions give the program of a step without the check, op for op.
+    checked = str(jax.make_jaxpr(env.step)(key, st, act, p))
+    monkeypatch.setattr(protocol, "checked_action", lambda action, shape, n_choices: action)
+    assert str(jax.make_jaxpr(env.step)(key, st, act, p)) == checked

@@ -44,3 +44,27 @@ def test_vector_env_steps_pose_goals():
         obs, r, term, trunc, info = env.step(env.action_space.sample())
     assert obs.shape == (3, 6) and r.shape == (3,)
     assert isinstance(env, gymnasium.vector.VectorEnv)
+
+
+CONTINUOUS = {"observation": {"kind": "continuous"}, **SHORT}
+
+
+def test_the_continuous_observation_reaches_pose_tasks_through_make():
+    env, p = dmarl_jax.make("puma560_pose", **CONTINUOUS)
+    obs, st = env.reset(jax.random.key(0))
+    assert obs.shape == env.observation_space(p).shape == (6 * 2 + 15,)
+    obs, st, r, term, trunc, info = jax.jit(env.step)(jax.random.key(1), st, jnp.full(6, 4, jnp.int32))
+    assert bool(env.observation_space(p).contains(obs)) and info["final_observation"].shape == obs.shape
+
+
+def test_the_gymnasium_id_with_the_continuous_observation_passes_the_checker():
+    env = gymnasium.make("dmarl_jax/puma560_pose-v0", **CONTINUOUS)
+    check_env(env.unwrapped, skip_render_check=True)
+    space = env.observation_space
+    assert isinstance(space, gymnasium.spaces.Box) and space.shape == (27,) and space.dtype == np.float32
+    np.testing.assert_array_equal(space.high, np.concatenate([np.ones(18), np.full(3, 2.0), np.ones(6)]))
+    _, p = dmarl_jax.make("puma560_pose")
+    home = goals.pose_goal(p.robot, p.robot.home)
+    obs, _ = env.reset(seed=1, options={"goal": np.asarray(home)})
+    # At home, towards the home pose: the goal's axes are the tool's.
+    np.testing.assert_allclose(obs[-6:], [1, 0, 0, 0, 1, 0], atol=1e-6)

@@ -12,7 +12,7 @@ import pytest
 from builders import smoke, tiny
 
 from dmarl_jax import config as C, sweep
-from dmarl_jax.engine import folder, store
+from dmarl_jax.engine import folder, owned, store
 from dmarl_jax.engine.execute import ExperimentResult
 from dmarl_jax.engine.paths import PathError
 from dmarl_jax.report import episodes, metrics
@@ -207,7 +207,8 @@ def test_results_without_per_episode_arrays_are_refused():
 def test_csv_reads_back_with_the_csv_module(finished, tmp_path):
     table = episodes.episode_table(finished)
     path = episodes.write_episode_table(tmp_path / "episodes.csv", finished)
-    assert [p.name for p in tmp_path.iterdir()] == ["episodes.csv"]  # no temporary file left
+    # No temporary file left: the table, its folder's lock and ledger.
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["episodes.csv", ".lock", owned.LEDGER])
     with open(path, newline="") as f:
         reader = csv.reader(f)
         header = next(reader)
@@ -321,7 +322,7 @@ def test_a_file_the_library_did_not_write_is_never_replaced(tmp_path):
     for name, data in mine.items():
         (tmp_path / name).write_bytes(data)
         assert not episodes.is_episode_table(tmp_path / name)
-        with pytest.raises(PathError, match="not an episode table written by dmarl_jax") as err:
+        with pytest.raises(owned.NotOwnedError, match="not a file dmarl_jax wrote") as err:
             episodes.write_episode_table(tmp_path / name, table)
         assert len(str(err.value).splitlines()) == 1 and (tmp_path / name).read_bytes() == data
     (tmp_path / "dir.csv").mkdir()
@@ -331,6 +332,11 @@ def test_a_file_the_library_did_not_write_is_never_replaced(tmp_path):
     table["success"][:] = False
     episodes.write_episode_table(own, table)
     assert own.read_text().splitlines()[1].split(",")[4] == "False"
+    # A table of its own, by every mark it carries, but not one the ledger records: the user's.
+    (tmp_path / "copy.csv").write_bytes(own.read_bytes())
+    assert episodes.is_episode_table(tmp_path / "copy.csv")
+    with pytest.raises(owned.NotOwnedError, match="copy.csv"):
+        episodes.write_episode_table(tmp_path / "copy.csv", table)
 
 
 def test_a_table_must_be_columns_of_one_length(tmp_path):

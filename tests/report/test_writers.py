@@ -7,6 +7,7 @@ import pytest
 from figure_inputs import PNG_MAGIC, fake_runs, tiny_cfg
 
 from dmarl_jax import config as C
+from dmarl_jax.engine import owned
 from dmarl_jax.engine.execute import ExperimentResult, run_experiment
 from dmarl_jax.engine.settings import setting_configs
 from dmarl_jax.report import writers
@@ -76,8 +77,18 @@ def test_write_sweep_figures(tmp_path, tiny_results):
         "tiny_planar_3link_trace.png",
         "tiny_planar_3link_convergence_hist.png",
     ]
-    for p in (tmp_path / "one").iterdir():
+    assert sorted(p.name for p in (tmp_path / "one").glob("*.png")) == sorted(names)
+    for p in (tmp_path / "one").glob("*.png"):
         assert p.read_bytes().startswith(PNG_MAGIC)
+    assert sorted(names) == sorted(set(writers.figure_names(tiny_results[0])) - {"tiny_planar_3link_heatmap.png"})
+
+
+def test_a_figure_of_yours_is_not_replaced(tmp_path, tiny_results):
+    mine = tmp_path / "tiny_scara_curves.png"
+    mine.write_bytes(PNG_MAGIC + b"mine")
+    with pytest.raises(owned.NotOwnedError, match=f"{mine}: exists and is not a file dmarl_jax wrote"):
+        writers.write_sweep_figures(tmp_path, tiny_results[1])
+    assert mine.read_bytes() == PNG_MAGIC + b"mine"
 
 
 def test_a_random_sweep_gets_a_scatter_heatmap(tmp_path):

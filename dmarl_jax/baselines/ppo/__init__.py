@@ -31,13 +31,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-try:
-    import optax
-except ImportError as err:  # pragma: no cover - exercised without the extra only
-    raise ImportError("the PPO baseline needs flax and optax: pip install 'dmarl_jax[baselines]'") from err
-
+from dmarl_jax.baselines import common
 from dmarl_jax.baselines.ppo.network import ActorCritic, entropy, log_prob
 from dmarl_jax.core.env import EnvParams, ReachEnv
+
+#: Most environment steps of one seed (``PPOConfig.total_steps``), and
+#: most optimizer steps: what the int32 counters of a run (the learning
+#: rate's schedule, the optimizer's step count) hold.
+MAX_TOTAL_STEPS = 2**31 - 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -104,10 +105,21 @@ class PPOConfig:
                 f"PPOConfig.num_minibatches ({self.num_minibatches}) must divide num_envs x "
                 f"num_steps ({self.num_envs * self.num_steps})"
             )
-        if not isinstance(self.total_steps, int) or self.total_steps < self.num_envs * self.num_steps:
+        rollout = self.num_envs * self.num_steps
+        steps = self.total_steps
+        if isinstance(steps, bool) or not isinstance(steps, int) or not rollout <= steps <= MAX_TOTAL_STEPS:
+            long = isinstance(steps, int) and steps.bit_length() > 100
+            got = f"an integer of about {int(steps.bit_length() * math.log10(2)) + 1:,} digits" if long else repr(steps)
             raise ValueError(
-                f"PPOConfig.total_steps must be an integer >= num_envs x num_steps "
-                f"({self.num_envs * self.num_steps}), got {self.total_steps!r}"
+                f"PPOConfig.total_steps must be an integer from num_envs x num_steps ({rollout}) "
+                f"to {MAX_TOTAL_STEPS:,} (the int32 step counters), got {got}"
+            )
+        optimizer_steps = self.num_updates * self.num_minibatches * self.update_epochs
+        if optimizer_steps > MAX_TOTAL_STEPS:
+            raise ValueError(
+                f"PPOConfig.total_steps ({steps:,}) gives {optimizer_steps:,} optimizer steps "
+                f"(updates x num_minibatches x update_epochs), beyond the optimizer's int32 step "
+                f"count; allowed: at most {MAX_TOTAL_STEPS:,}"
             )
 
     @property
@@ -213,40 +225,27 @@ def make_train(env: ReachEnv, env_params: EnvParams, config: PPOConfig):
         raise ValueError(
             "PPO needs the continuous observation: dmarl_jax.make(name, observation={'kind': 'continuous'})"
         )
+    if env.spec.action_space != "multidiscrete":
+        raise ValueError(
+            f"PPO's policy picks one increment per joint: actions.space must be 'multidiscrete', "
+            f"got {env.spec.action_space!r}"
+        )
     cfg = config
     J, A, N, S = env.spec.n_joints, env.spec.n_actions, cfg.num_envs, cfg.num_steps
     net = ActorCritic(J, A, cfg.hidden)
     n_obs = env.observation_space(env_params).shape[0]
-    batch = N * S
-    minibatch = batch // cfg.num_minibatches
     step_env = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
     def loss_fn(params, mb: Transition, adv, target, h: Hyper):
         # Without ``mutable``, apply returns __call__'s (logits, value) alone; flax types it for
         # either case (with ``mutable``: (output, updated collections)).
         logits, value = cast(tuple[jax.Array, jax.Array], net.apply(params, mb.obs))
-        ratio = jnp.exp(log_prob(logits, mb.action) - mb.log_prob)
-        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        surrogate = jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - h.clip_eps, 1 + h.clip_eps) * adv)
-        clipped = mb.value + jnp.clip(value - mb.value, -h.clip_eps, h.clip_eps)
-        v_loss = 0.5 * jnp.maximum(jnp.square(value - target), jnp.square(clipped - target)).mean()
-        ent = entropy(logits).mean()
-        total = -surrogate.mean() + h.vf_coef * v_loss - h.ent_coef * ent
-        return total, (v_loss, ent)
+        new_log_prob = log_prob(logits, mb.action)
+        return common.clipped_loss(new_log_prob, mb.log_prob, adv, value, mb.value, target, entropy(logits), h)
 
     def train(key, hyper: Hyper | None = None):
         h = cfg.hyper() if hyper is None else hyper
-        per_update = cfg.num_minibatches * cfg.update_epochs
-
-        def lr_at(count):
-            frac = 1.0 - (count // per_update) / cfg.num_updates
-            return h.lr * frac if cfg.anneal_lr else h.lr
-
-        tx = optax.chain(
-            optax.clip_by_global_norm(h.max_grad_norm),
-            optax.scale_by_adam(eps=1e-5),
-            optax.scale_by_schedule(lambda count: -lr_at(count)),
-        )
+        tx = common.optimizer(cfg, h)
 
         def rollout_step(carry, _):
             params, env_state, obs, length, key = carry
@@ -280,24 +279,8 @@ def make_train(env: ReachEnv, env_params: EnvParams, config: PPOConfig):
             _, last_value = net.apply(params, obs)
             adv, target = gae(traj, last_value, h.gamma, h.gae_lambda)
 
-            def epoch(c, _):
-                params, opt_state, key = c
-                key, k_perm = jax.random.split(key)
-                perm = jax.random.permutation(k_perm, batch)
-                flat = jax.tree.map(lambda x: x.reshape(batch, *x.shape[2:])[perm], (traj, adv, target))
-                mbs = jax.tree.map(lambda x: x.reshape(cfg.num_minibatches, minibatch, *x.shape[1:]), flat)
-
-                def minibatch_step(c, mb):
-                    params, opt_state = c
-                    (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(params, *mb, h)
-                    updates, opt_state = tx.update(grads, opt_state, params)
-                    return (optax.apply_updates(params, updates), opt_state), (loss, *aux)
-
-                (params, opt_state), stats = jax.lax.scan(minibatch_step, (params, opt_state), mbs)
-                return (params, opt_state, key), stats
-
-            (params, opt_state, key), (loss, v_loss, ent) = jax.lax.scan(
-                epoch, (params, opt_state, key), None, cfg.update_epochs
+            (params, opt_state, key), (loss, v_loss, ent) = common.update_epochs(
+                loss_fn, tx, params, opt_state, key, (traj, adv, target), cfg, h
             )
             out = {
                 "done": traj.done.astype(bool),

@@ -37,4 +37,7 @@ TUNED: dict[str, dict] = {
     "paper_planar": {**_SEARCHED, "total_steps": 300_000},
     "paper_scara": {**_SEARCHED, "total_steps": 500_000},
     "puma560_tuned": {**_SEARCHED_PUMA, "total_steps": 1_200_000},
+    # The pose task's search (8 candidates x 1 seed at 262,144 steps: none converged) ranked the same
+    # draw first by final success; confirmed on 8 fresh seeds at 2,097,152 steps.
+    "puma560_pose_tuned": {**_SEARCHED_PUMA, "total_steps": 2_097_152},
 }
