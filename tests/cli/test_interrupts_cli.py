@@ -28,11 +28,12 @@ def _catches(pid: int, sig: int) -> bool:
     return bool(int(caught, 16) & (1 << (sig - 1)))
 
 
-def interrupt(args, sig, delay: float, after: str | None = None) -> str:
+def interrupt(args, sig, delay: float, after: str | Path | None = None) -> str:
     """Runs ``python -m <args>`` in the background of a shell (SIGINT ignored, as
     there), sends ``sig`` ``delay`` seconds after the command can catch it (or
-    after it printed a line starting with ``after``), and checks the exit: the
-    signal's status, a line saying so, no traceback. Returns stderr."""
+    after it printed a line starting with ``after``, or once a PNG stands in
+    the folder ``after``), and checks the exit: the signal's status, a line
+    saying so, no traceback. Returns stderr."""
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
     p = subprocess.Popen(
         ["sh", "-c", "trap '' INT; exec \"$@\"", "sh", sys.executable, "-m", *map(str, args)],
@@ -46,7 +47,10 @@ def interrupt(args, sig, delay: float, after: str | None = None) -> str:
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not _catches(p.pid, sig):
         time.sleep(0.01)
-    if after is not None:
+    if isinstance(after, Path):
+        while time.monotonic() < deadline and not any(after.glob("*.png")):
+            time.sleep(0.01)
+    elif after is not None:
         assert p.stdout is not None
         for line in p.stdout:
             if line.startswith(after):
@@ -106,7 +110,8 @@ def test_the_plots_command_leaves_only_whole_figures(finished, tmp_path, sig, de
     # At 300 dpi the next figure takes seconds to draw: a signal sent once the first is written lands
     # while the command draws, never in the interpreter's exit.
     args = ["dmarl_jax.plots", finished, "--out", figs, "--dpi", "300"]
-    interrupt(args, sig, delay, after and str(figs))
+    # The command prints the paths once all are written: the first figure's file, not its line, is the cue.
+    interrupt(args, sig, delay, after and figs)
     names = leftovers(figs)
     pngs = [n for n in names if n.endswith(".png")]
     for name in pngs:
