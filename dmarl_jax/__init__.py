@@ -34,8 +34,12 @@ import importlib
 import os
 import signal
 import sys
+from importlib import metadata
 
-__version__ = "0.2.0"
+try:
+    __version__ = metadata.version("dmarl_jax")  # pyproject.toml's, as installed
+except metadata.PackageNotFoundError:  # a checkout on sys.path, never installed
+    __version__ = "0+unknown"
 
 _SHORT_NAMES = {
     "env": "dmarl_jax.core.env",

@@ -5,6 +5,7 @@ command's ``main`` (exit statuses, interrupts)."""
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 
@@ -71,6 +72,10 @@ def command(parse_args, run, interrupted: str):
 
     def main(argv=None) -> int:
         program = argv is None
+        # matplotlib logs to stderr (the font cache it builds on its first import in a fresh environment,
+        # fonts it cannot find), and a --quiet command writes nothing there. A command's setting, not the
+        # library's: importing dmarl_jax changes no logger.
+        logging.getLogger("matplotlib").setLevel(logging.ERROR)
         caught = interrupts.Interrupts(last=program)
         try:
             with caught:

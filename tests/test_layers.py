@@ -38,7 +38,7 @@ def imports(name: str) -> set[str]:
 def layer(name: str) -> int:
     parts = name.split(".")
     if len(parts) == 1:
-        return -1  # the package itself
+        return len(LAYERS) + 1  # the package itself, above the command lines
     if parts[1] in CLI:
         return len(LAYERS)
     return LAYERS.index(parts[1])
@@ -58,6 +58,11 @@ def test_imports_go_down_only():
     assert not [
         (a, b) for a in MODULES for b in imports(a) if layer(a) == layer(b) == len(LAYERS) and command(a) != command(b)
     ]
+
+
+def test_no_module_imports_the_package_root():
+    # The root loads interop (make, the Gymnasium ids) on use: a module below it that imported it would sit above it.
+    assert not [a for a in MODULES if a != "dmarl_jax" and "dmarl_jax" in imports(a)]
 
 
 def test_no_import_cycles():

@@ -19,7 +19,6 @@ from pathlib import Path
 import jax
 import numpy as np
 
-import dmarl_jax
 from dmarl_jax.engine import sharding
 from dmarl_jax.engine.budget import run_bytes
 from dmarl_jax.engine.plan import ExperimentPlan, Group, Plan, _key_data, plan
@@ -43,7 +42,7 @@ def code_fingerprint() -> str:
     import jaxlib  # noqa: PLC0415
 
     h = hashlib.sha256(f"{jax.__version__} {jaxlib.__version__} {np.__version__}".encode())
-    root = Path(dmarl_jax.__file__).parent
+    root = Path(__file__).resolve().parents[1]  # the dmarl_jax package folder
     for package in NUMERIC_PACKAGES:
         for path in sorted((root / package).rglob("*.py")):
             h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
@@ -321,7 +320,7 @@ def run_experiment(cfg: dict, trace_episodes=None, return_q: bool = False, **pla
     Args:
       cfg: a validated config.
       trace_episodes: episodes whose joint paths are recorded; default
-        :func:`traces`.
+        :func:`~dmarl_jax.engine.settings.traces`.
       return_q: also return the final Q tables.
       plan_kwargs: passed to :func:`plan` (n_devices, chunk_runs, ...).
     """

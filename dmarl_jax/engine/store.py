@@ -34,11 +34,11 @@ import platform
 import subprocess
 import sys
 import zipfile
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
-import dmarl_jax
 from dmarl_jax.engine import files
 
 #: Version of meta.json's layout (its "version" key).
@@ -80,7 +80,7 @@ def git_revision(package: Path | None = None) -> dict | None:
     Args:
       package: the package folder (default: dmarl_jax's own).
     """
-    package = Path(dmarl_jax.__file__).parent if package is None else Path(package)
+    package = Path(__file__).resolve().parents[1] if package is None else Path(package)
     try:
         package = package.resolve(strict=True)
     except OSError:
@@ -98,13 +98,22 @@ def git_revision(package: Path | None = None) -> dict | None:
     return {"commit": commit, "dirty": bool(status)}
 
 
+def _version() -> str:
+    """dmarl_jax's version as installed (``0+unknown`` for a checkout on
+    ``sys.path`` that was never installed)."""
+    try:
+        return metadata.version("dmarl_jax")
+    except metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
 def environment_info() -> dict:
     """Versions and devices, for meta.json."""
     import jax  # noqa: PLC0415 (a results folder can be read without JAX)
     import jaxlib  # noqa: PLC0415
 
     return {
-        "dmarl_jax": dmarl_jax.__version__,
+        "dmarl_jax": _version(),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "jax": jax.__version__,
@@ -147,7 +156,7 @@ def read_json(path, required: tuple = (), version: int | None = None, hint: str 
       OSError: it cannot be read (no permission, a name too long, a folder).
       CorruptResultsError: it is there but not readable JSON, not an
         object, its content does not match its ``"sha256"`` (see
-        :func:`json_text`), lacks a key or has another version.
+        :func:`~dmarl_jax.engine.files.json_text`), lacks a key or has another version.
     """
     path = Path(path)
     try:

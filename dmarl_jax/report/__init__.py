@@ -6,10 +6,3 @@ the PNGs of a results folder (:mod:`.writers`); every episode as one long
 table (:mod:`.long_table`), written as CSV or parquet (:mod:`.episodes`);
 the analysis of notebooks/reward_exponents.ipynb (:mod:`.exponents`) and
 its conclusions as text (:mod:`.exponent_text`)."""
-
-import logging
-
-# matplotlib logs (the font cache it builds on its first import in a fresh
-# environment, fonts it cannot find) to stderr, and a --quiet sweep must write
-# nothing there. Here, before any module of the package imports matplotlib.
-logging.getLogger("matplotlib").setLevel(logging.ERROR)

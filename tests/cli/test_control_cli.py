@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dmarl_jax import config as C, control as control_cli
-from dmarl_jax.engine import controller as ctl, owned
+from dmarl_jax.engine import controller as ctl, owned, sharding
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -139,8 +139,10 @@ def files(folder):
     return {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in folder.iterdir() if p.is_file()}
 
 
-def test_goals_beyond_the_memory_budget_are_refused_at_once(cfg_file, capsys, no_work):
-    # no_work: refused before any training or rollout starts.
+def test_goals_beyond_the_memory_budget_are_refused_at_once(cfg_file, capsys, no_work, monkeypatch):
+    # no_work: refused before any training or rollout starts. The free host memory held still between the
+    # command and the check below (other processes change it).
+    monkeypatch.setattr(sharding, "host_memory_bytes", lambda: 16 * 2**30)
     assert control_cli.main(["--config", str(cfg_file), *TINY, "--goals", "1000000000"]) == 2
     line = one_error_line(capsys, "--goals 1000000000", "GiB")
     most = int(re.search(r"allowed: at most (\d+)$", line).group(1))
