@@ -1,12 +1,12 @@
 """Pose goals on the PUMA 560 with a tool point (configs/puma560_pose.toml):
 what the per-joint agents learn, and what the wrist agents contribute.
 
-``python experiments/puma560_pose.py [--restarts 1000] [--central-restarts 20] [--seed 0] [--rows I ...]
-[--out experiments/results/puma560_pose.json] [--figure docs/figures/puma560_pose_trace.png]``
+``python experiments/puma560_pose.py [--protocol puma560_pose_tuned.toml] [--restarts 1000] [--central-restarts 20]
+[--seed 0] [--rows I ...] [--out experiments/results/puma560_pose.json] [--figure docs/figures/puma560_pose_trace.png]``
 
-Runs the paper's learner (puma560_pose.toml) and the tuned protocol
-(puma560_pose_tuned.toml) with one of its choices undone at a time; the
-tuned protocol with the wrist frozen (the same DH table as a ``dh`` robot
+Runs the paper's learner (puma560_pose.toml) and a protocol (``--protocol``,
+default the tuned one, puma560_pose_tuned.toml) with one of its choices
+changed at a time; the protocol with the wrist frozen (the same DH table as a ``dh`` robot
 whose joints 4 to 6 have lower = upper = 0: their agents still choose
 increments, the joints are clipped back to 0 and never move); and the
 centralized table (goal index only, on fewer restarts: one step selects
@@ -14,7 +14,7 @@ among 5^6 joint actions). Prints, per row, the fraction of runs that
 converged (sustained_success) with its bootstrap 95% CI over the runs,
 episodes to convergence (mean and bootstrap 95% CI over the converged
 runs), the success rate over the last 10 episodes, the table entries and
-run-steps/s; writes them as JSON to ``--out``, and draws the tuned
+run-steps/s; writes them as JSON to ``--out``, and draws the
 protocol's learned reaches (the last four episodes of its best run) with
 each goal frame and the tool's final frame to ``--figure``.
 """
@@ -55,17 +55,21 @@ WRIST_FROZEN = {
     "robot.joints": "clipped",
 }
 TUNED = "puma560_pose_tuned.toml"
-#: (label, config file, overrides).
-ROWS = [
-    ("per joint, paper's learner (puma560_pose.toml)", "puma560_pose.toml", {}),
-    ("per joint, tuned (puma560_pose_tuned.toml)", TUNED, {}),
-    ("per joint, tuned, wrist agents frozen (joints 4-6 never move)", TUNED, WRIST_FROZEN),
-    ("per joint, tuned, 3 bins on shoulder and elbow", TUNED, {"observation.joint_bins": [0, 3, 3, 0, 0, 0]}),
-    ("per joint, tuned, gamma 0.38 (puma560_tuned's)", TUNED, {"agent.gamma": 0.38}),
-    ("per joint, tuned, without shaping", TUNED, {"reward.shaping": False}),
-    ("per joint, tuned, 400 steps per episode", TUNED, {"env.max_steps": 400}),
-    ("centralized, tuned, goal index only", TUNED, {"agent.architecture": "centralized"}),
-]
+
+
+def rows(protocol: str) -> list[tuple[str, str, dict]]:
+    """(label, config file, overrides) of every row, around ``protocol``."""
+    p = Path(protocol).stem
+    return [
+        ("per joint, paper's learner (puma560_pose.toml)", "puma560_pose.toml", {}),
+        (f"per joint, {p} ({Path(protocol).name})", protocol, {}),
+        (f"per joint, {p}, wrist agents frozen (joints 4-6 never move)", protocol, WRIST_FROZEN),
+        (f"per joint, {p}, 3 bins on shoulder and elbow", protocol, {"observation.joint_bins": [0, 3, 3, 0, 0, 0]}),
+        (f"per joint, {p}, gamma 0.38 (puma560_tuned's)", protocol, {"agent.gamma": 0.38}),
+        (f"per joint, {p}, without shaping", protocol, {"reward.shaping": False}),
+        (f"per joint, {p}, 400 steps per episode", protocol, {"env.max_steps": 400}),
+        (f"centralized, {p}, goal index only", protocol, {"agent.architecture": "centralized"}),
+    ]
 
 
 def row_stats(res, cfg, seed: int) -> dict:
@@ -104,12 +108,12 @@ def line(label: str, st: dict) -> str:
     )
 
 
-def figure(path: Path, restarts: int, seed: int) -> dict:
-    """The tuned protocol's best run of ``restarts`` (:func:`metrics.best_run
+def figure(path: Path, restarts: int, seed: int, protocol: str = TUNED) -> dict:
+    """The protocol's best run of ``restarts`` (:func:`metrics.best_run
     <dmarl_jax.report.metrics.best_run>` among the runs whose last four
     episodes succeeded): those episodes drawn with the arm, each goal's frame
     and the tool's final frame."""
-    cfg = C.with_overrides(C.load(TUNED), {"experiment.restarts": restarts})
+    cfg = C.with_overrides(C.load(protocol), {"experiment.restarts": restarts})
     K = cfg["experiment"]["episodes"]
     last = tuple(range(K - 4, K))
     spec = C.train_spec(cfg, trace_episodes=last)
@@ -132,7 +136,7 @@ def figure(path: Path, restarts: int, seed: int) -> dict:
         out.trace_q[best],
         out.trace_goal[best],
         success=out.success[best, list(last)],
-        title=f"PUMA 560 pose goals: run {best} of {restarts} tuned runs, episodes {K - 3}-{K}",
+        title=f"PUMA 560 pose goals: run {best} of {restarts} runs of {Path(protocol).stem}, episodes {K - 3}-{K}",
         legend="upper left",
         view=(25.0, -60.0),
     )
@@ -175,6 +179,7 @@ def write(out: str, record: dict) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--protocol", default=TUNED, help="the protocol the rows change (a config file or name)")
     ap.add_argument("--restarts", type=int, default=1000)
     ap.add_argument("--central-restarts", type=int, default=20, help="restarts of the centralized row")
     ap.add_argument("--seed", type=int, default=0)
@@ -190,8 +195,14 @@ def main(argv=None) -> int:
         "| table entries | run-steps/s |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- |")
-    record: dict = {"restarts": args.restarts, "seed": args.seed, "definition": "sustained_success", "rows": []}
-    for i, (label, file, over) in enumerate(ROWS):
+    record: dict = {
+        "protocol": args.protocol,
+        "restarts": args.restarts,
+        "seed": args.seed,
+        "definition": "sustained_success",
+        "rows": [],
+    }
+    for i, (label, file, over) in enumerate(rows(args.protocol)):
         if args.rows is not None and i not in args.rows:
             continue
         if over.get("agent.architecture") == "centralized":
@@ -214,7 +225,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         record["figure"] = {
             "path": Path(args.figure).name,
-            **figure(Path(args.figure), args.figure_restarts, args.seed),
+            **figure(Path(args.figure), args.figure_restarts, args.seed, args.protocol),
         }
         print(f"# figure {args.figure} ({time.perf_counter() - t0:.0f} s)", flush=True)
     write(args.out, record)

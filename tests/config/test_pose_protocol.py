@@ -1,7 +1,7 @@
 """The searched pose protocol keeps the pose task: best_puma560_pose
 differs from puma560_pose in protocol keys only, env.angle_scale among
 them (rho weighs the angle in the reward's distance; the success rule
-does not read it)."""
+does not read it), and from puma560_pose_tuned in the searched keys."""
 
 import jax.numpy as jnp
 import pytest
@@ -23,7 +23,8 @@ def test_the_searched_pose_protocol_keeps_the_pose_task():
     assert {k: (task_cfg[k], best[k]) for k in task if task_cfg[k] != best[k]} == {}
     assert max(abs(i) for i in best["actions.increments"]) * best["actions.step"] <= 0.05
     tuned = _flat(C.load("puma560_pose_tuned"))
-    assert {k for k in tuned if tuned[k] != best[k]} == {"experiment.name", "env.angle_scale"}
+    searched = {"env.angle_scale", "agent.alpha", "agent.alpha_decay", "actions.step", "observation.dead_zone"}
+    assert {k for k in tuned if tuned[k] != best[k]} == {"experiment.name"} | searched
 
 
 def test_rho_leaves_the_success_rule_alone():
