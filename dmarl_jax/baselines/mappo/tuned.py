@@ -8,4 +8,8 @@ defaults; a config without an entry runs on the defaults."""
 
 from dmarl_jax.baselines.ppo.tuned import TUNED as _PPO
 
-TUNED: dict[str, dict] = {"paper_planar": dict(_PPO["paper_planar"])}
+TUNED: dict[str, dict] = {
+    "paper_planar": dict(_PPO["paper_planar"]),
+    # PPO's SCARA draw with twice PPO's budget (as on the planar arm, the joints as agents need about twice the steps).
+    "paper_scara": {**_PPO["paper_scara"], "total_steps": 1_000_000},
+}
