@@ -7,6 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from dmarl_jax import config as C
+from dmarl_jax.core.env import EnvParams, EnvSpec, ReachEnv
+from dmarl_jax.core.rewards import RewardParams
+from dmarl_jax.core.robots import puma560, with_tool
 
 
 def tiny(over: dict | None = None, **sections) -> dict:
@@ -60,3 +63,29 @@ def smoke(**sweep_table):
     for k, v in sweep_table.items():
         cfg = C.set_sweep_value(cfg, k, v, source="test")
     return cfg
+
+
+def pose_env(n_bins: int = 0, **spec):
+    """A pose task built by hand, not from a config: the PUMA 560 with a
+    0.1 m tool on z_6, goals from joints within +-0.5 rad, 0.02 m and 0.1
+    rad tolerances, rho 0.1, no dead zone, 3 increments of 0.05 rad;
+    ``spec`` passes further :class:`EnvSpec` fields. Returns (env, params)."""
+    zeros = jnp.zeros(6, jnp.float32)
+    params = EnvParams(
+        robot=with_tool(puma560(), (0.0, 0.0, 0.1)),
+        increments=jnp.asarray([-1.0, 0.0, 1.0], jnp.float32),
+        step_size=jnp.full(6, 0.05, jnp.float32),
+        tolerance=jnp.float32(0.02),
+        dead_zone=jnp.float32(0.0),
+        goal_q_low=zeros - 0.5,
+        goal_q_high=zeros + 0.5,
+        goal_r_low=jnp.float32(0),
+        goal_r_high=jnp.float32(1),
+        goal_phi_low=jnp.float32(0),
+        goal_phi_high=jnp.float32(1),
+        goal_z=jnp.float32(0),
+        reward=RewardParams(),
+        angle_tolerance=jnp.float32(0.1),
+        angle_scale=jnp.float32(0.1),
+    )
+    return ReachEnv(EnvSpec(n_joints=6, n_actions=3, n_bins=n_bins, goal_mode="pose", **spec)), params

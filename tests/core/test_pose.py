@@ -6,9 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from builders import pose_env
 
 from dmarl_jax.core import goals, observations, robots
-from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState, ReachEnv
+from dmarl_jax.core.env import EnvState
 from dmarl_jax.core.kinematics import (
     end_effector_position,
     forward_kinematics,
@@ -17,7 +18,6 @@ from dmarl_jax.core.kinematics import (
     pose_single,
     position_single,
 )
-from dmarl_jax.core.rewards import RewardParams
 
 TOOL = (0.0, 0.0, 0.1)
 
@@ -180,31 +180,8 @@ def test_pose_goal_index_signs_with_the_dead_zone():
     assert observations.n_goal_indices("pose") == 729 and observations.n_goal_indices("joints") == 27
 
 
-def _pose_env(n_bins=0, **spec):
-    robot = _puma_tool()
-    zeros = jnp.zeros(6, jnp.float32)
-    params = EnvParams(
-        robot=robot,
-        increments=jnp.asarray([-1.0, 0.0, 1.0], jnp.float32),
-        step_size=jnp.full(6, 0.05, jnp.float32),
-        tolerance=jnp.float32(0.02),
-        dead_zone=jnp.float32(0.0),
-        goal_q_low=zeros - 0.5,
-        goal_q_high=zeros + 0.5,
-        goal_r_low=jnp.float32(0),
-        goal_r_high=jnp.float32(1),
-        goal_phi_low=jnp.float32(0),
-        goal_phi_high=jnp.float32(1),
-        goal_z=jnp.float32(0),
-        reward=RewardParams(),
-        angle_tolerance=jnp.float32(0.1),
-        angle_scale=jnp.float32(0.1),
-    )
-    return ReachEnv(EnvSpec(n_joints=6, n_actions=3, n_bins=n_bins, goal_mode="pose", **spec)), params
-
-
 def test_pose_goals_are_tool_poses_of_the_joint_box():
-    env, p = _pose_env()
+    env, p = pose_env()
     assert env.spec.goal_size == 12 and env.spec.n_goal_uniforms == 6 and env.spec.n_states == 729
     u = jnp.asarray([0.1, 0.9, 0.5, 0.3, 0.7, 0.2], jnp.float32)
     goal = np.asarray(env.sample_goal(u, p))
@@ -219,7 +196,7 @@ def test_success_needs_both_the_position_and_the_angle(kinematics):
     """At the goal's own configuration: reached. The wrist turned by more
     than the angle tolerance (q6 about the tool's z: the tool point does not
     move): the position is within tolerance, the angle is not."""
-    env, p = _pose_env(kinematics=kinematics)
+    env, p = pose_env(kinematics=kinematics)
     q = jnp.asarray([0.2, -0.3, 0.4, 0.1, 0.5, -0.2], jnp.float32)
     goal = goals.pose_goal(p.robot, q)
 
@@ -247,10 +224,10 @@ def test_success_needs_both_the_position_and_the_angle(kinematics):
 
 
 def test_pose_env_observation_spaces():
-    env, p = _pose_env(n_bins=3)
+    env, p = pose_env(n_bins=3)
     assert env.observation_space(p).nvec.tolist() == [729 * 3] * 6
     obs, st = env.reset(jax.random.key(0), p)
     assert st.goal.shape == (12,) and obs.shape == (6,) and int(obs.max()) < 729 * 3
-    env, p = _pose_env(observation="continuous")
+    env, p = pose_env(observation="continuous")
     obs, st = env.reset(jax.random.key(0), p)
     assert obs.shape == env.observation_space(p).shape == (2 * 6 + 15,)

@@ -8,13 +8,12 @@ angle_tolerance means angle <= angle_tolerance."""
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from builders import tiny
+from builders import pose_env, tiny
 
 from dmarl_jax.core import goals, rewards
-from dmarl_jax.core.env import EnvParams, EnvSpec, EnvState, ReachEnv
+from dmarl_jax.core.env import EnvState
 from dmarl_jax.core.kinematics import position_single
 from dmarl_jax.core.rewards import RewardParams, authors
-from dmarl_jax.core.robots import puma560, with_tool
 from dmarl_jax.interop import make as make_mod
 
 F32 = np.float32
@@ -102,33 +101,11 @@ def test_the_env_terminates_at_a_distance_equal_to_its_tolerance(kind):
     assert not bool(below.terminated) and bool(below.truncated)
 
 
-def _pose_env():
-    zeros = jnp.zeros(6, jnp.float32)
-    params = EnvParams(
-        robot=with_tool(puma560(), (0.0, 0.0, 0.1)),
-        increments=jnp.asarray([-1.0, 0.0, 1.0], jnp.float32),
-        step_size=jnp.full(6, 0.05, jnp.float32),
-        tolerance=jnp.float32(0.02),
-        dead_zone=jnp.float32(0.0),
-        goal_q_low=zeros - 0.5,
-        goal_q_high=zeros + 0.5,
-        goal_r_low=jnp.float32(0),
-        goal_r_high=jnp.float32(1),
-        goal_phi_low=jnp.float32(0),
-        goal_phi_high=jnp.float32(1),
-        goal_z=jnp.float32(0),
-        reward=RewardParams(),
-        angle_tolerance=jnp.float32(0.1),
-        angle_scale=jnp.float32(0.1),
-    )
-    return ReachEnv(EnvSpec(n_joints=6, n_actions=3, goal_mode="pose", max_steps=10)), params
-
-
 def test_a_pose_goal_counts_an_angle_equal_to_the_angle_tolerance_as_reached():
     """The wrist turned about the tool's axis (the tool point stays): the
     angle a evaluate measures as angle_tolerance is reached, the float32
     below it is not; the position's tolerance likewise."""
-    env, p = _pose_env()
+    env, p = pose_env(max_steps=10)
     q = jnp.asarray([0.2, -0.3, 0.4, 0.1, 0.5, -0.2], jnp.float32)
     goal = goals.pose_goal(p.robot, q)
     st = EnvState(q=q.at[5].add(0.08), goal=goal, t=jnp.int32(10))
