@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from dmarl_jax import config as C
+from dmarl_jax.config import grids
 from dmarl_jax.core.env import EnvParams, EnvSpec, ReachEnv
 from dmarl_jax.core.rewards import RewardParams
 from dmarl_jax.core.robots import puma560, with_tool
+from dmarl_jax.engine import files, folder, store
+from dmarl_jax.engine.settings import shard_of
 
 
 def tiny(over: dict | None = None, **sections) -> dict:
@@ -89,3 +95,44 @@ def pose_env(n_bins: int = 0, **spec):
         angle_scale=jnp.float32(0.1),
     )
     return ReachEnv(EnvSpec(n_joints=6, n_actions=3, n_bins=n_bins, goal_mode="pose", **spec)), params
+
+
+def shard_folder(
+    out: Path, cfg: dict, k: int, n: int, run_s: float = 0.5, offset: int = 0, extra: dict | None = None
+) -> None:
+    """A complete folder of shard k of n of ``cfg``, as a sweep writes it,
+    its arrays made up: total_steps names each run's setting i of the whole
+    sweep (100 + i); ``extra`` adds arrays by name. Its timing in meta.json:
+    compile_s 1 + ``offset``, ``run_s``, run_steps 7 S R + ``offset``."""
+    name = cfg["experiment"]["name"]
+    R, K = cfg["experiment"]["restarts"], cfg["experiment"]["episodes"]
+    settings = shard_of(grids.expand(cfg), (k, n))
+    S = len(settings)
+    success = np.zeros((S, R, K), bool)
+    success[:, :, 1:] = True
+    index = np.arange(k, len(grids.expand(cfg)), n)
+    assert len(index) == S
+    arrays = {
+        f"{name}.success": success,
+        f"{name}.steps": np.where(success, 5, 25).astype(np.int32),
+        f"{name}.total_steps": np.repeat(100 + index[:, None], R, axis=1).astype(np.int32),
+        **{f"{name}.{a}": v for a, v in (extra or {}).items()},
+    }
+    out.mkdir(parents=True)
+    folder.write_configs(out, [name], [C.dumps(cfg)])
+    text = files.csv_text([{"experiment": name, "setting": i} for i in range(S)])
+    record, npz = store.final_record(text, arrays)
+    (out / "summary.csv").write_text(text)
+    (out / "results.npz").write_bytes(npz)
+    experiment = {
+        "name": name,
+        "settings": settings,
+        "restarts": R,
+        "episodes": K,
+        "config_sha256": hashlib.sha256((out / f"{name}.toml").read_bytes()).hexdigest(),
+        "compile_s": 1.0 + offset,
+        "run_s": run_s,
+        "run_steps": 7 * S * R + offset,
+    }
+    meta = {"version": store.META_VERSION, "complete": True, "shard": f"{k}/{n}", "files": record}
+    files.atomic_write_text(out / "meta.json", files.json_text({**meta, "experiments": [experiment]}))

@@ -14,14 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from builders import tiny
+from builders import shard_folder, tiny
 
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
 from dmarl_jax.engine import files, final, folder, plan as plan_mod, resume, shards as shards_mod, store
 from dmarl_jax.engine.chunks import SUMS, FolderStore
 from dmarl_jax.engine.execute import ExperimentResult
-from dmarl_jax.engine.settings import shard_of
 from dmarl_jax.report import tables
 
 
@@ -352,56 +351,11 @@ def test_read_manifest_of_a_folder_without_one(tmp_path):
 # -- merging shard folders -------------------------------------------------------------------
 
 
-def shard_folder(out: Path, cfg: dict, k: int, n: int, run_s: float, extra: dict | None = None) -> None:
-    """A complete folder of shard k of n of ``cfg``, as a sweep writes it (arrays made up)."""
-    name = cfg["experiment"]["name"]
-    R, K = cfg["experiment"]["restarts"], cfg["experiment"]["episodes"]
-    settings = shard_of(grids.expand(cfg), (k, n))
-    S = len(settings)
-    success = np.zeros((S, R, K), bool)
-    success[:, :, 1:] = True
-    # total_steps names each run's setting in the whole sweep: 100 + its index.
-    index = np.arange(k, len(grids.expand(cfg)), n)
-    arrays = {
-        f"{name}.success": success,
-        f"{name}.steps": np.where(success, 5, 25).astype(np.int32),
-        f"{name}.total_steps": np.repeat(100 + index[:, None], R, axis=1).astype(np.int32),
-        **{f"{name}.{a}": v for a, v in (extra or {}).items()},
-    }
-    out.mkdir(parents=True)
-    folder.write_configs(out, [name], [C.dumps(cfg)])
-    text = files.csv_text([{"experiment": name, "setting": i} for i in range(S)])
-    record, npz = store.final_record(text, arrays)
-    (out / "summary.csv").write_text(text)
-    (out / "results.npz").write_bytes(npz)
-    write_json(
-        out / "meta.json",
-        {
-            "version": store.META_VERSION,
-            "complete": True,
-            "shard": f"{k}/{n}",
-            "files": record,
-            "experiments": [
-                {
-                    "name": name,
-                    "settings": settings,
-                    "restarts": R,
-                    "episodes": K,
-                    "config_sha256": sha((out / f"{name}.toml").read_bytes()),
-                    "compile_s": 1.0 + k,
-                    "run_s": run_s,
-                    "run_steps": 7 * S * R + k,
-                }
-            ],
-        },
-    )
-
-
 @pytest.fixture
 def shards(tmp_path):
     cfg = swept()
     for k in range(2):
-        shard_folder(tmp_path / f"s{k}", cfg, k, 2, run_s=0.5 + k)
+        shard_folder(tmp_path / f"s{k}", cfg, k, 2, run_s=0.5 + k, offset=k)
     return [tmp_path / "s0", tmp_path / "s1"]
 
 
@@ -475,8 +429,8 @@ def test_merge_puts_the_settings_back_in_the_sweeps_order_whatever_the_order_giv
 
 def test_merge_leaves_out_an_array_only_some_shards_hold(tmp_path):
     cfg = swept()
-    shard_folder(tmp_path / "s0", cfg, 0, 2, run_s=0.5, extra={"q_tables": np.zeros((1, 2, 3), np.float32)})
-    shard_folder(tmp_path / "s1", cfg, 1, 2, run_s=0.5)
+    shard_folder(tmp_path / "s0", cfg, 0, 2, run_s=0.5, offset=0, extra={"q_tables": np.zeros((1, 2, 3), np.float32)})
+    shard_folder(tmp_path / "s1", cfg, 1, 2, run_s=0.5, offset=1)
     (r,) = shards_mod.merge([tmp_path / "s0", tmp_path / "s1"])[0]
     assert sorted(r.arrays) == ["steps", "success", "total_steps"]
 
@@ -486,7 +440,7 @@ def test_merge_refuses_shards_that_are_not_each_of_one_split_once(tmp_path, part
     cfg = C.set_sweep_value(tiny(), "grid", {"agent.alpha": [0.1, 0.3, 0.5]}, source="test")
     paths = []
     for j, (k, n) in enumerate(parts):
-        shard_folder(tmp_path / f"s{j}", cfg, k, n, run_s=0.5)
+        shard_folder(tmp_path / f"s{j}", cfg, k, n, run_s=0.5, offset=k)
         paths.append(tmp_path / f"s{j}")
     with pytest.raises(folder.FolderError, match="allowed: each of 0/N to N-1/N once"):
         shards_mod.merge(paths)

@@ -6,12 +6,12 @@ uneven shards; the merged folder's arrays and summary; and the refusals of
 shards that are not each of one split once."""
 
 import csv
-import hashlib
 import io
 import itertools
 import random
 from pathlib import Path
 
+import builders
 import numpy as np
 import pytest
 from builders import tiny
@@ -19,7 +19,6 @@ from builders import tiny
 from dmarl_jax import config as C
 from dmarl_jax.config import grids
 from dmarl_jax.engine import files, final, folder, shards as shards_mod, store
-from dmarl_jax.engine.settings import shard_of
 from dmarl_jax.report import tables
 
 REPORT = final.Report(rows=tables.summary_rows, figures=None)
@@ -32,50 +31,12 @@ def sweep_of(n_settings: int) -> dict:
 
 
 def shard_folder(out: Path, cfg: dict, k: int, n: int) -> None:
-    """A complete folder of shard k of n of ``cfg`` as a sweep writes it,
-    its arrays made up so that each run names its setting i of the whole
-    sweep: total_steps = 100 + i, final_distance = i + restart / 10."""
-    name = cfg["experiment"]["name"]
+    """:func:`builders.shard_folder` with final_distance = i + restart / 10
+    for setting i of the whole sweep."""
     R, K = cfg["experiment"]["restarts"], cfg["experiment"]["episodes"]
-    settings = shard_of(grids.expand(cfg), (k, n))
     index = np.arange(k, len(grids.expand(cfg)), n)
-    assert len(index) == len(settings)
-    S = len(settings)
-    success = np.zeros((S, R, K), bool)
-    success[:, :, 1:] = True
-    arrays = {
-        f"{name}.success": success,
-        f"{name}.steps": np.where(success, 5, 25).astype(np.int32),
-        f"{name}.total_steps": np.repeat(100 + index[:, None], R, axis=1).astype(np.int32),
-        f"{name}.final_distance": (index[:, None, None] + np.arange(R)[None, :, None] / 10 + np.zeros(K)).astype(
-            np.float32
-        ),
-    }
-    out.mkdir(parents=True)
-    folder.write_configs(out, [name], [C.dumps(cfg)])
-    text = files.csv_text([{"experiment": name, "setting": i} for i in range(S)])
-    record, npz = store.final_record(text, arrays)
-    (out / "summary.csv").write_text(text)
-    (out / "results.npz").write_bytes(npz)
-    meta = {
-        "version": store.META_VERSION,
-        "complete": True,
-        "shard": f"{k}/{n}",
-        "files": record,
-        "experiments": [
-            {
-                "name": name,
-                "settings": settings,
-                "restarts": R,
-                "episodes": K,
-                "config_sha256": hashlib.sha256((out / f"{name}.toml").read_bytes()).hexdigest(),
-                "compile_s": 1.0,
-                "run_s": 0.5,
-                "run_steps": 7 * S * R,
-            }
-        ],
-    }
-    files.atomic_write_text(out / "meta.json", files.json_text(meta))
+    distance = (index[:, None, None] + np.arange(R)[None, :, None] / 10 + np.zeros(K)).astype(np.float32)
+    builders.shard_folder(out, cfg, k, n, extra={"final_distance": distance})
 
 
 def assert_in_sweep_order(r, cfg):
