@@ -1,10 +1,12 @@
-"""IPPO's hyperparameters per shipped config. Not searched for IPPO itself:
-the paper arms' PPO winner (:mod:`dmarl_jax.baselines.ppo.tuned`, the same
-draw won on both), confirmed for IPPO on fresh seeds
-(``experiments/ppo_search.py --learner ippo --confirm-tuned ppo``,
-docs/baselines.md), so that the command line reruns the confirmed runs.
-Fields not named keep :class:`~dmarl_jax.baselines.ppo.PPOConfig`'s
-defaults; a config without an entry runs on the defaults."""
+"""The joint agents' hyperparameters per shipped config, IPPO's and MAPPO's
+alike (:mod:`dmarl_jax.baselines.mappo.tuned` is this table). Not searched
+for them: PPO's searched draw (:mod:`dmarl_jax.baselines.ppo.tuned`, the
+same draw on both paper arms) at the budgets both were confirmed with on
+fresh seeds (``experiments/ppo_search.py --learner ippo|mappo
+--confirm-tuned ppo`` and 16-seed runs, docs/baselines.md), so that the
+command lines rerun the confirmed runs. Fields not named keep
+:class:`~dmarl_jax.baselines.ppo.PPOConfig`'s defaults; a config without an
+entry runs on the defaults."""
 
 from dmarl_jax.baselines.ppo.tuned import TUNED as _PPO
 
