@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +18,20 @@ from dmarl_jax.core.rewards import RewardParams
 from dmarl_jax.core.robots import puma560, with_tool
 from dmarl_jax.engine import files, folder, store
 from dmarl_jax.engine.settings import shard_of
+
+#: The repository's root (the experiments and the notebook's builder are scripts there).
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(relative: str) -> ModuleType:
+    """A script of the repository (``experiments/ppo_search.py``) loaded as
+    a module under its file's stem, without running its ``__main__``."""
+    path = ROOT / relative
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    assert spec is not None and spec.loader is not None, path
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def tiny(over: dict | None = None, **sections) -> dict:

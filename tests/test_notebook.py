@@ -3,12 +3,12 @@ builds from its source, the percent-format script
 notebooks/reward_exponents.py, with the outputs of a run; and it runs top to
 bottom (its quick setting, DMARL_NOTEBOOK_QUICK=1)."""
 
-import importlib.util
 from pathlib import Path
 
 import nbclient
 import nbformat
 import pytest
+from builders import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "notebooks" / "reward_exponents.ipynb"
@@ -16,10 +16,7 @@ STALE = "notebooks/reward_exponents.ipynb is stale: run python notebooks/build_n
 
 
 def load_builder():
-    spec = importlib.util.spec_from_file_location("build_notebook", ROOT / "notebooks" / "build_notebook.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("notebooks/build_notebook.py")
 
 
 def cells(nb):

@@ -1,20 +1,13 @@
 """experiments/ppo_search.py's choice of the best candidate: the lowest
 censored score, ties (no seed converged) broken by the final success."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "ppo_search.py"
+from builders import load_script
 
 
 @pytest.fixture(scope="module")
 def ps():
-    spec = importlib.util.spec_from_file_location("ppo_search", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("experiments/ppo_search.py")
 
 
 def test_the_lowest_score_wins_whatever_the_final_success(ps):

@@ -2,21 +2,15 @@
 on the command line, the angle mode as a static choice without groups that
 bin the same values twice, and the two stage orders."""
 
-import importlib.util
 import itertools
-from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "search_best.py"
+from builders import load_script
 
 
 @pytest.fixture(scope="module")
 def sb():
-    spec = importlib.util.spec_from_file_location("search_best", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("experiments/search_best.py")
 
 
 def test_joint_bins_arg_reads_a_count_or_one_per_joint(sb):
