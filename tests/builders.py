@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import importlib.util
 from pathlib import Path
@@ -152,3 +153,17 @@ def shard_folder(
     }
     meta = {"version": store.META_VERSION, "complete": True, "shard": f"{k}/{n}", "files": record}
     files.atomic_write_text(out / "meta.json", files.json_text({**meta, "experiments": [experiment]}))
+
+
+def files_too_large(monkeypatch, which) -> None:
+    """Every write of the library's atomic writer to a path for which
+    ``which(path)`` holds fails as a full file system's would (EFBIG, "File
+    too large"); the other writes go through."""
+    real = files._write
+
+    def write(path, data):
+        if which(path):
+            raise OSError(errno.EFBIG, "File too large")
+        real(path, data)
+
+    monkeypatch.setattr(files, "_write", write)

@@ -2,10 +2,10 @@
 a tiny run whose ppo.json and episodes.csv agree with each other."""
 
 import csv
-import errno
 
 import numpy as np
 import pytest
+from builders import files_too_large
 
 from dmarl_jax import config as C
 from dmarl_jax.baselines import cli as ppo_cli, ppo
@@ -158,15 +158,8 @@ def test_a_file_of_a_previous_run_edited_by_you_is_refused_before_training(capsy
 
 def test_a_write_error_names_the_file(capsys, tmp_path, monkeypatch):
     out = tmp_path / "ppo"
-    real = files._write
-
-    def too_large(path, data):
-        if path.name == "ppo.json":
-            raise OSError(errno.EFBIG, "File too large")
-        real(path, data)
-
     monkeypatch.setattr(ppo_cli, "train_seeds", _fake_training())
-    monkeypatch.setattr(files, "_write", too_large)
+    files_too_large(monkeypatch, lambda path: path.name == "ppo.json")
     assert main([*FAST, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"error: cannot write {out / 'ppo.json'}: File too large"

@@ -1,13 +1,13 @@
 """``python -m dmarl_jax.plots RESULTS_DIR``: the figures of a results folder
 drawn again without rerunning it."""
 
-import errno
 import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from builders import files_too_large
 
 from dmarl_jax import config as C, plots as plots_cli, sweep
 from dmarl_jax.engine import files, folder, owned
@@ -172,14 +172,7 @@ def test_an_out_that_cannot_be_a_folder_is_one_line(results, tmp_path, capsys):
 
 def test_a_figure_that_cannot_be_written_is_one_line_naming_it(results, tmp_path, capsys, monkeypatch):
     figs = tmp_path / "figs"
-    real = files._write
-
-    def too_large(path, data):
-        if path.suffix == ".png":
-            raise OSError(errno.EFBIG, "File too large")
-        real(path, data)
-
-    monkeypatch.setattr(files, "_write", too_large)
+    files_too_large(monkeypatch, lambda path: path.suffix == ".png")
     assert plots_cli.main([str(results), "--out", str(figs), "--dpi", "20"]) == 2
     line = one_error_line(capsys, "File too large", figs / "tiny_planar_3link_curves.png")
     assert line.startswith(f"error: cannot write {figs / 'tiny_planar_3link_curves.png'}:")

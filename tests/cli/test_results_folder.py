@@ -4,7 +4,6 @@ file of a finished or interrupted folder, damaged in any of several ways,
 is named when it is read, and ``--resume`` rebuilds the folder to the
 arrays of an uninterrupted run, bit for bit."""
 
-import errno
 import os
 import shutil
 import signal
@@ -16,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from builders import assert_same
+from builders import assert_same, files_too_large
 
 from dmarl_jax import config as C, sweep
 from dmarl_jax.engine import execute, files, folder, owned, resume, store
@@ -136,14 +135,7 @@ def test_a_write_that_fails_names_the_file(tmp_path, finished, capsys, monkeypat
     out = tmp_path / "o"
     shutil.copytree(finished[0], out)
     (out / "summary.csv").write_text("damaged")  # the final files are written again
-    real = files._write
-
-    def too_large(path, data):
-        if path.name == "results.npz":
-            raise OSError(errno.EFBIG, "File too large")
-        real(path, data)
-
-    monkeypatch.setattr(files, "_write", too_large)
+    files_too_large(monkeypatch, lambda path: path.name == "results.npz")
     assert main("--resume", out, "--quiet") == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: cannot write {out / 'results.npz'}: File too large;")
